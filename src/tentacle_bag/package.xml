@@ -1,0 +1,24 @@
+<?xml version="1.0"?>
+<?xml-model href="http://download.ros.org/schema/package_format3.xsd" schematypens="http://www.w3.org/2001/XMLSchema"?>
+<package format="3">
+  <name>tentacle_bag</name>
+  <version>0.1.0</version>
+  <description>Record every topic to rosbag2-compatible MCAP, play it back, and analyse it: the tentacle_record and tentacle_play nodes and the bag library.</description>
+  <maintainer email="maintainers@tentacle-stack.invalid">tentacle stack maintainers</maintainer>
+  <license>Apache-2.0</license>
+
+  <exec_depend>tentacle_msgs_py</exec_depend>
+  <exec_depend>rclpy</exec_depend>
+  <exec_depend>rosgraph_msgs</exec_depend>
+  <exec_depend>sensor_msgs</exec_depend>
+  <exec_depend>python3-numpy</exec_depend>
+  <exec_depend>python3-yaml</exec_depend>
+  <exec_depend>python3-matplotlib</exec_depend>
+  <exec_depend>python3-tqdm</exec_depend>
+
+  <test_depend>python3-pytest</test_depend>
+
+  <export>
+    <build_type>ament_python</build_type>
+  </export>
+</package>

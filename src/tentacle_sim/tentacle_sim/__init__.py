@@ -1,0 +1,1 @@
+"""tentacle_sim."""

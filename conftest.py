@@ -14,7 +14,8 @@ from pathlib import Path
 
 import pytest
 
-from tentacle_msgs_py.testing import NodeProcess, ros_domain, ros_env as _ros_env
+from tentacle_msgs_py.testing import NodeProcess, ros_domain
+from tentacle_msgs_py.testing import ros_env as _ros_env
 
 # The test process itself obeys the network rule before anything imports rclpy.
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"

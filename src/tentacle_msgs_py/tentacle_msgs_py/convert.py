@@ -41,7 +41,8 @@ def joint_indices(
 ) -> tuple[NDArray[np.intp], NDArray[np.intp]]:
     """Match message joint names against a node's joint list.
 
-    Returns ``(msg_idx, joint_idx)``: message entry ``msg_idx[k]`` is joint ``joints[joint_idx[k]]``.
+    Returns ``(msg_idx, joint_idx)``: message entry ``msg_idx[k]`` is joint
+    ``joints[joint_idx[k]]``.
     Raises :class:`ContractError` for a name not in ``joints`` or a duplicate.
     """
     names = check_joint_names(names, joints, what=f"{what} names")

@@ -290,7 +290,8 @@ _GROUP_SPECS: dict[str, dict[str, ParameterSpec]] = {
 _ACTUATOR_SPECS: dict[str, ParameterSpec] = {
     "cable_offset": ParameterSpec("cable offset a from the backbone", "m", float, 1e-5, 1.0),
     "pulley_radius": ParameterSpec("pulley radius b", "m", float, 1e-5, 1.0),
-    "gear_ratio": ParameterSpec("gear ratio r (motor turns per pulley turn)", "1", float, 1e-3, 1e5),
+    "gear_ratio": ParameterSpec("gear ratio r (motor turns per pulley turn)", "1", float,
+                                1e-3, 1e5),
     "motor_inertia": ParameterSpec("motor inertia J at the shaft", "kg m^2", float, 0.0, 1.0),
     "motor_friction": ParameterSpec("motor viscous friction B", "N m s/rad", float, 0.0, 1e3),
     "torque_constant": ParameterSpec("motor torque constant kt", "N m/A", float, 1e-6, 1e3),

@@ -35,7 +35,9 @@ def float_descriptor(
         description=description,
         type=ParameterType.PARAMETER_DOUBLE,
         read_only=read_only,
-        floating_point_range=[FloatingPointRange(from_value=float(lo), to_value=float(hi), step=0.0)],
+        floating_point_range=[
+            FloatingPointRange(from_value=float(lo), to_value=float(hi), step=0.0)
+        ],
     )
 
 

@@ -1,193 +1,26 @@
 """Test support: the network rule, a ROS domain per test, and node processes that always stop.
 
-The network rule (CONTRACT.md): every ROS process a test starts runs with
-``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` and a ``ROS_DOMAIN_ID`` of its own. Domain ids are
-handed out by :class:`DomainLease` through lock files in the temp directory, so tests that run at
-the same time (in one pytest run, parallel workers, or two checkouts on one machine) never share
-one; a lock dies with its process.
+Everything lives in :mod:`tentacle_msgs_py.process` (the demo uses it too); this module keeps the
+names tests import.
 """
 from __future__ import annotations
 
-import contextlib
-import fcntl
-import os
-import random
-import signal
-import subprocess
-import sys
-import tempfile
-import time
-from collections.abc import Iterator, Mapping, Sequence
-from pathlib import Path
+from tentacle_msgs_py.process import (
+    DOMAIN_RANGE,
+    DomainLease,
+    NodeProcess,
+    executable,
+    ros_domain,
+    ros_env,
+    wait_for,
+)
 
-#: Domain ids handed out to tests. 0 is ROS's default (left to people); FastDDS on localhost
-#: supports ids up to 232, we stay below 101 so the ports are valid on every DDS.
-DOMAIN_RANGE = range(1, 101)
-_LOCK_DIR = Path(tempfile.gettempdir()) / "tentacle-ros-domains"
-
-
-class DomainLease:
-    """Holds one ROS domain id exclusively until :meth:`release` (or process exit)."""
-
-    def __init__(self) -> None:
-        _LOCK_DIR.mkdir(parents=True, exist_ok=True)
-        ids = list(DOMAIN_RANGE)
-        random.shuffle(ids)
-        for i in ids:
-            fd = os.open(_LOCK_DIR / f"{i}.lock", os.O_CREAT | os.O_RDWR, 0o666)
-            try:
-                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-            except BlockingIOError:
-                os.close(fd)
-                continue
-            self.domain_id = i
-            self._fd: int | None = fd
-            return
-        raise RuntimeError(f"no free ROS domain id in {DOMAIN_RANGE}")
-
-    def release(self) -> None:
-        if self._fd is not None:
-            fcntl.flock(self._fd, fcntl.LOCK_UN)
-            os.close(self._fd)
-            self._fd = None
-
-    def __enter__(self) -> DomainLease:
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        self.release()
-
-
-def ros_env(domain_id: int, base: Mapping[str, str] | None = None) -> dict[str, str]:
-    """An environment for a ROS process under the network rule, on ``domain_id``."""
-    env = dict(os.environ if base is None else base)
-    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
-    env["ROS_DOMAIN_ID"] = str(domain_id)
-    env.pop("ROS_STATIC_PEERS", None)
-    env["PYTHONUNBUFFERED"] = "1"
-    env.setdefault("RCUTILS_COLORIZED_OUTPUT", "0")
-    return env
-
-
-@contextlib.contextmanager
-def ros_domain(monkeypatch_env: bool = True) -> Iterator[int]:
-    """Lease a domain and, by default, set it (and LOCALHOST) in this process's environment,
-    so rclpy in the test process itself joins the same domain. Restores the env afterwards."""
-    with DomainLease() as lease:
-        saved = {k: os.environ.get(k) for k in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE")}
-        if monkeypatch_env:
-            os.environ.update(
-                ROS_DOMAIN_ID=str(lease.domain_id), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST"
-            )
-        try:
-            yield lease.domain_id
-        finally:
-            for k, v in saved.items():
-                if v is None:
-                    os.environ.pop(k, None)
-                else:
-                    os.environ[k] = v
-
-
-def executable(name: str) -> str:
-    """Path of a console script installed beside this interpreter (the venv's ``bin``)."""
-    p = Path(sys.executable).with_name(name)
-    if not p.exists():
-        raise FileNotFoundError(f"{name} is not installed beside {sys.executable}; run make setup")
-    return str(p)
-
-
-class NodeProcess:
-    """A node in its own process, logging to a file; :meth:`stop` ends it by its PID.
-
-    Use as a context manager so it is stopped also when the test fails::
-
-        with NodeProcess(["rod_sim", "--ros-args", "-p", "seed:=1"], env, tmp_path) as sim:
-            ...
-    """
-
-    def __init__(
-        self,
-        argv: Sequence[str],
-        env: Mapping[str, str],
-        log_dir: str | Path,
-        *,
-        name: str | None = None,
-    ) -> None:
-        self.argv = list(argv)
-        if not os.path.isabs(self.argv[0]) and "/" not in self.argv[0]:
-            self.argv[0] = executable(self.argv[0])
-        self.name = name or Path(self.argv[0]).name
-        self.log_path = Path(log_dir) / f"{self.name}-{os.getpid()}-{id(self):x}.log"
-        self._log = open(self.log_path, "wb")  # noqa: SIM115 - closed in stop()
-        self.proc = subprocess.Popen(
-            self.argv,
-            env=dict(env),
-            stdout=self._log,
-            stderr=subprocess.STDOUT,
-            stdin=subprocess.DEVNULL,
-            start_new_session=True,
-        )
-
-    @property
-    def pid(self) -> int:
-        return self.proc.pid
-
-    def alive(self) -> bool:
-        return self.proc.poll() is None
-
-    def log(self) -> str:
-        self._log.flush()
-        try:
-            return self.log_path.read_text(errors="replace")
-        except OSError:
-            return ""
-
-    def tail(self, n: int = 30) -> str:
-        return "\n".join(self.log().splitlines()[-n:])
-
-    def signal(self, sig: int = signal.SIGINT) -> None:
-        if self.alive():
-            os.kill(self.proc.pid, sig)
-
-    def wait(self, timeout: float) -> int | None:
-        try:
-            return self.proc.wait(timeout=timeout)
-        except subprocess.TimeoutExpired:
-            return None
-
-    def stop(self, timeout: float = 5.0) -> int:
-        """SIGINT, then SIGTERM, then SIGKILL, each given ``timeout`` s; returns the exit code."""
-        for sig in (signal.SIGINT, signal.SIGTERM):
-            if not self.alive():
-                break
-            self.signal(sig)
-            if self.wait(timeout) is not None:
-                break
-        if self.alive():
-            with contextlib.suppress(ProcessLookupError):
-                os.killpg(self.proc.pid, signal.SIGKILL)
-            self.proc.wait(timeout=timeout)
-        # children the node may have started share its session: end them too, by that group id
-        with contextlib.suppress(ProcessLookupError, PermissionError):
-            os.killpg(self.proc.pid, signal.SIGKILL)
-        if not self._log.closed:
-            self._log.close()
-        return int(self.proc.returncode)
-
-    def __enter__(self) -> NodeProcess:
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        self.stop()
-
-
-def wait_for(predicate: object, timeout: float, interval: float = 0.02) -> bool:
-    """Poll ``predicate()`` until true or ``timeout`` s pass; returns its last value as bool."""
-    deadline = time.monotonic() + timeout
-    while True:
-        if predicate():  # type: ignore[operator]
-            return True
-        if time.monotonic() > deadline:
-            return False
-        time.sleep(interval)
+__all__ = [
+    "DOMAIN_RANGE",
+    "DomainLease",
+    "NodeProcess",
+    "executable",
+    "ros_domain",
+    "ros_env",
+    "wait_for",
+]

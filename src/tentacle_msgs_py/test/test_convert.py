@@ -5,7 +5,7 @@ import pytest
 from builtin_interfaces.msg import Time
 from sensor_msgs.msg import JointState
 
-from tentacle_msgs_py import ContractError, JOINTS
+from tentacle_msgs_py import JOINTS, ContractError
 from tentacle_msgs_py.convert import (
     arrays_to_joint_state,
     joint_state_to_arrays,

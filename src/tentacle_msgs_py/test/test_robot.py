@@ -4,12 +4,12 @@ from pathlib import Path
 
 import pytest
 
-from tentacle_msgs_py import ContractError, JOINTS
+from tentacle_msgs_py import JOINTS, ContractError
 from tentacle_msgs_py.robot import (
     PARAMETER_SPECS,
     Actuator,
-    Rod,
     RobotDescription,
+    Rod,
     default_robot_file,
     load_robot,
 )

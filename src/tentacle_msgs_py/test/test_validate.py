@@ -3,7 +3,7 @@ import math
 import numpy as np
 import pytest
 
-from tentacle_msgs_py import ContractError, JOINTS
+from tentacle_msgs_py import JOINTS, ContractError
 from tentacle_msgs_py.validate import (
     check_finite,
     check_finite_array,

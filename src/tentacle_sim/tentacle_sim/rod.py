@@ -1,0 +1,546 @@
+"""Rod-and-actuator model of the tentacle (ROS-free): Hermite finite elements, exact ZOH steps.
+
+The physics is PHYSICS.md / the paper's sections 2-3, in each of the two bending planes (y and z,
+decoupled, same rod):
+
+* Euler-Bernoulli rod clamped at x = 0, free at x = L (17): ``EI y'''' + rhoA y_tt = 0``. It is
+  discretised with ``n_elements`` equal cubic Hermite beam elements (nodal DOFs: deflection w and
+  slope y'); consistent mass, no rotary inertia (the paper's (15)). The mid station is a node,
+  so ``n_elements`` must be even.
+* Structural damping: a damping matrix that gives every mode of the bare rod (clamped-free, no
+  motors) the modal damping ratio ``zeta``: ``C = M Phi diag(2 zeta w_i) Phi^T M``.
+* Cabled station s (in ``robot.cabled_stations``): the motor is tied to the rod by the
+  inextensible cable, ``th_m = T y'(s)`` with ``T = r a / b`` (19). Its inertia and friction are
+  reflected on the slope DOF of the station node as ``J T^2`` and ``B T^2``, and the motor torque
+  acts there as the nodal moment ``T tau_m`` (18)-(20).
+* Uncabled station: the joint's motor spins freely, ``J th_m'' + B th_m' = tau_m``; its encoder
+  reads the motor, no tension.
+* Differential tension (a constraint force, from the motor equation, not from ``EI y''``):
+  ``F = (r/b) (tau_m - J th_m'' - B th_m')``; ``th_m''`` is the acceleration of the station's slope
+  DOF times T, a linear function of the state and of the input held over the step.
+
+Time stepping is exact for this linear model with the input held over a sample (zero-order hold):
+the matrix exponential of the augmented system ``[[A, B], [0, 0]] dt``, computed once. Outputs at
+sample k+1 are evaluated with the input that was held over [k, k+1] (the left limit at t_k+1: what a
+load cell reads just before the next command takes effect).
+
+Joint arrays are ordered like :data:`tentacle_msgs_py.names.JOINTS` = (mid_y, mid_z, tip_y, tip_z).
+Units: SI (m, rad, s, N, N m, kg m^2).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import NamedTuple
+
+import numpy as np
+import scipy.linalg
+from numpy.typing import ArrayLike, NDArray
+
+from tentacle_msgs_py.errors import ContractError
+from tentacle_msgs_py.names import JOINT_PLANE, JOINT_STATION, JOINTS, PLANES
+from tentacle_msgs_py.robot import RobotDescription
+
+F64 = NDArray[np.float64]
+
+#: Default number of finite elements per bending plane (even, so the mid station is a node).
+DEFAULT_N_ELEMENTS = 16
+
+N_JOINTS = len(JOINTS)
+#: Output rows of the model (RodOutputs order): 5 blocks of 4 joints, then tip (y, z).
+OUTPUT_FIELDS: tuple[str, ...] = ("angle", "rate", "motor_angle", "motor_rate", "tension")
+N_OUTPUTS = len(OUTPUT_FIELDS) * N_JOINTS + 2
+
+
+class RodOutputs(NamedTuple):
+    """What the rod and its actuators show at one sample. Joint arrays ordered like JOINTS."""
+
+    t: float  #: sample time [s]
+    angle: F64  #: backbone angle y'(s) (or z'(s)) at each joint's station [rad]
+    rate: F64  #: its rate [rad/s]
+    motor_angle: F64  #: motor shaft angle [rad] (T y'(s) when cabled, the free motor otherwise)
+    motor_rate: F64  #: motor shaft rate [rad/s]
+    tension: F64  #: differential cable tension F [N] (0 for uncabled joints)
+    tip_position: F64  #: (y(L), z(L)) [m]
+
+
+@dataclass(frozen=True)
+class StateSpace:
+    """Continuous-time ``x' = A x + B tau_m``, ``y = C x + D tau_m``.
+
+    ``y`` rows are :data:`OUTPUT_FIELDS` x JOINTS (20 rows) then tip y, tip z. ``x`` is the
+    concatenation of the y-plane and z-plane states; each plane's state is ``[q; q']`` with
+    ``q = [w_1, y'_1, ..., w_n, y'_n, motor angles of uncabled joints of that plane]``.
+    """
+
+    A: F64
+    B: F64
+    C: F64
+    D: F64
+
+
+def hermite_element(h: float, EI: float, rhoA: float) -> tuple[F64, F64]:
+    """Stiffness and consistent mass of one Euler-Bernoulli element of length h [m].
+
+    DOF order (w_i, y'_i, w_j, y'_j)."""
+    k = EI / h**3 * np.array(
+        [
+            [12.0, 6 * h, -12.0, 6 * h],
+            [6 * h, 4 * h * h, -6 * h, 2 * h * h],
+            [-12.0, -6 * h, 12.0, -6 * h],
+            [6 * h, 2 * h * h, -6 * h, 4 * h * h],
+        ]
+    )
+    m = rhoA * h / 420.0 * np.array(
+        [
+            [156.0, 22 * h, 54.0, -13 * h],
+            [22 * h, 4 * h * h, 13 * h, -3 * h * h],
+            [54.0, 13 * h, 156.0, -22 * h],
+            [-13 * h, -3 * h * h, -22 * h, 4 * h * h],
+        ]
+    )
+    return k, m
+
+
+def cantilever_matrices(
+    length: float, EI: float, rhoA: float, n_elements: int
+) -> tuple[F64, F64]:
+    """Assembled (K, M) of the clamped-free rod; free DOFs ``[w_1, y'_1, ..., w_n, y'_n]``."""
+    h = length / n_elements
+    ke, me = hermite_element(h, EI, rhoA)
+    ndof = 2 * (n_elements + 1)
+    K = np.zeros((ndof, ndof))
+    M = np.zeros((ndof, ndof))
+    for e in range(n_elements):
+        idx = slice(2 * e, 2 * e + 4)
+        K[idx, idx] += ke
+        M[idx, idx] += me
+    return K[2:, 2:].copy(), M[2:, 2:].copy()  # clamp: w_0 = y'_0 = 0
+
+
+def modal_damping_matrix(K: F64, M: F64, zeta: float) -> F64:
+    """``C = M Phi diag(2 zeta w) Phi^T M`` with mass-normalised modes Phi of (K, M)."""
+    if zeta == 0.0:
+        return np.zeros_like(K)
+    w2, phi = scipy.linalg.eigh(K, M)
+    w = np.sqrt(np.clip(w2, 0.0, None))
+    Mphi = M @ phi
+    C = Mphi @ np.diag(2.0 * zeta * w) @ Mphi.T
+    return 0.5 * (C + C.T)
+
+
+@dataclass(frozen=True)
+class _Plane:
+    """Matrices of one bending plane (second-order form) and where its joints live."""
+
+    M: F64
+    C: F64
+    K: F64
+    G: F64  #: generalised force per unit motor torque, columns = (mid, tip) joint of the plane
+    K_rod: F64
+    M_rod: F64
+    n_rod: int  #: rod DOFs (2 n_elements)
+    joints: tuple[str, str]  #: (mid joint, tip joint) of this plane
+    slope_dof: tuple[int, int]  #: rod slope DOF of each station
+    motor_dof: tuple[int | None, int | None]  #: DOF of each uncabled motor (None when cabled)
+    transmission: tuple[float, float]
+    cabled: tuple[bool, bool]
+
+
+class RodModel:
+    """Both bending planes of the rod with all four joints' actuators, stepped at ``dt``.
+
+    ``n_elements``: Hermite elements per plane (even, >= 2). ``damping_ratio``: modal structural
+    damping of the rod's modes (None: ``robot.rod.damping_ratio``). ``dt``: step [s] (None: the
+    robot's sample period).
+    """
+
+    def __init__(
+        self,
+        robot: RobotDescription,
+        *,
+        n_elements: int = DEFAULT_N_ELEMENTS,
+        damping_ratio: float | None = None,
+        dt: float | None = None,
+    ) -> None:
+        if isinstance(n_elements, bool) or int(n_elements) != n_elements:
+            raise ContractError(f"n_elements: {n_elements!r} is not an integer")
+        n_elements = int(n_elements)
+        if n_elements < 2 or n_elements % 2:
+            raise ContractError(
+                f"n_elements: {n_elements} must be even and >= 2 (the mid station is a node)"
+            )
+        zeta = robot.rod.damping_ratio if damping_ratio is None else float(damping_ratio)
+        if not (math.isfinite(zeta) and 0.0 <= zeta <= 1.0):
+            raise ContractError(f"damping_ratio: {zeta} is outside [0, 1]")
+        step = robot.sample_period if dt is None else float(dt)
+        if not (math.isfinite(step) and step > 0.0):
+            raise ContractError(f"dt: {step} s must be finite and > 0")
+        L = robot.rod.length
+        mid_node = robot.stations.mid / L * n_elements
+        if abs(mid_node - round(mid_node)) > 1e-9:
+            raise ContractError(
+                f"stations.mid: {robot.stations.mid} m is not on a node of {n_elements} elements "
+                f"of {L / n_elements} m; choose n_elements so that it is"
+            )
+        self.robot = robot
+        self.n_elements = n_elements
+        self.damping_ratio = zeta
+        self.dt = step
+        self._mid_node = int(round(mid_node))
+        self._planes = tuple(self._build_plane(p) for p in PLANES)
+        self._ss = self._build_state_space()
+        self._nx = self._ss.A.shape[0]
+        self._build_discrete()
+        self._k = 0
+        self._xu = np.zeros(self._nx + N_JOINTS)
+        self._x_view = self._xu[: self._nx]
+        self._u_view = self._xu[self._nx:]
+        self._outputs: RodOutputs
+        self.reset()
+
+    # --- construction -----------------------------------------------------------------------
+    def _build_plane(self, plane: str) -> _Plane:
+        rob = self.robot
+        K_rod, M_rod = cantilever_matrices(
+            rob.rod.length, rob.rod.bending_stiffness, rob.rod.mass_per_length, self.n_elements
+        )
+        C_rod = modal_damping_matrix(K_rod, M_rod, self.damping_ratio)
+        n_rod = K_rod.shape[0]
+        joints = tuple(j for j in JOINTS if JOINT_PLANE[j] == plane)
+        if [JOINT_STATION[j] for j in joints] != ["mid", "tip"]:
+            raise ContractError(f"joint layout of plane {plane}: {joints}")
+        nodes = (self._mid_node, self.n_elements)
+        slope = tuple(2 * (nd - 1) + 1 for nd in nodes)
+        cabled = tuple(rob.is_cabled(j) for j in joints)
+        n_motor = sum(1 for c in cabled if not c)
+        n = n_rod + n_motor
+        M = np.zeros((n, n))
+        C = np.zeros((n, n))
+        K = np.zeros((n, n))
+        G = np.zeros((n, 2))
+        M[:n_rod, :n_rod] = M_rod
+        C[:n_rod, :n_rod] = C_rod
+        K[:n_rod, :n_rod] = K_rod
+        motor_dof: list[int | None] = []
+        trans: list[float] = []
+        nxt = n_rod
+        for i, j in enumerate(joints):
+            act = rob.actuator(j)
+            T = act.transmission
+            trans.append(T)
+            if cabled[i]:
+                d = slope[i]
+                M[d, d] += act.motor_inertia * T * T
+                C[d, d] += act.motor_friction * T * T
+                G[d, i] = T
+                motor_dof.append(None)
+            else:
+                if act.motor_inertia <= 0.0:
+                    raise ContractError(
+                        f"robot.actuators.{j}.motor_inertia: {act.motor_inertia} kg m^2; an "
+                        "uncabled (free) motor needs J > 0 in this model"
+                    )
+                M[nxt, nxt] = act.motor_inertia
+                C[nxt, nxt] = act.motor_friction
+                G[nxt, i] = 1.0
+                motor_dof.append(nxt)
+                nxt += 1
+        return _Plane(
+            M=M, C=C, K=K, G=G, K_rod=K_rod, M_rod=M_rod, n_rod=n_rod,
+            joints=(joints[0], joints[1]), slope_dof=(slope[0], slope[1]),
+            motor_dof=(motor_dof[0], motor_dof[1]), transmission=(trans[0], trans[1]),
+            cabled=(cabled[0], cabled[1]),
+        )
+
+    def _build_state_space(self) -> StateSpace:
+        blocks_A: list[F64] = []
+        blocks_B: list[F64] = []
+        offsets = []
+        off = 0
+        for pl in self._planes:
+            n = pl.M.shape[0]
+            Minv = np.linalg.inv(pl.M)
+            A = np.zeros((2 * n, 2 * n))
+            A[:n, n:] = np.eye(n)
+            A[n:, :n] = -Minv @ pl.K
+            A[n:, n:] = -Minv @ pl.C
+            B = np.zeros((2 * n, 2))
+            B[n:, :] = Minv @ pl.G
+            blocks_A.append(A)
+            blocks_B.append(B)
+            offsets.append(off)
+            off += 2 * n
+        nx = off
+        Afull = scipy.linalg.block_diag(*blocks_A)
+        Bfull = np.zeros((nx, N_JOINTS))
+        C = np.zeros((N_OUTPUTS, nx))
+        D = np.zeros((N_OUTPUTS, N_JOINTS))
+        self._plane_offset = tuple(offsets)
+        for pl, off, A, B in zip(self._planes, offsets, blocks_A, blocks_B, strict=True):
+            n = pl.M.shape[0]
+            for i, j in enumerate(pl.joints):
+                col = JOINTS.index(j)
+                Bfull[off:off + 2 * n, col] = B[:, i]
+                act = self.robot.actuator(j)
+                T = pl.transmission[i]
+                sd = pl.slope_dof[i]
+                # angle, rate
+                C[0 * N_JOINTS + col, off + sd] = 1.0
+                C[1 * N_JOINTS + col, off + n + sd] = 1.0
+                md_opt = pl.motor_dof[i]
+                md = sd if md_opt is None else md_opt
+                scale = T if pl.cabled[i] else 1.0
+                C[2 * N_JOINTS + col, off + md] = scale
+                C[3 * N_JOINTS + col, off + n + md] = scale
+                if pl.cabled[i]:
+                    # F = (r/b)(tau - J th_m'' - B th_m'), th_m = T y'(s)
+                    rb = 1.0 / act.tension_lever
+                    acc_x = A[n + sd, :]
+                    acc_u = B[n + sd, :]
+                    C[4 * N_JOINTS + col, off:off + 2 * n] = -rb * act.motor_inertia * T * acc_x
+                    C[4 * N_JOINTS + col, off + n + sd] += -rb * act.motor_friction * T
+                    for i2, j2 in enumerate(pl.joints):
+                        D[4 * N_JOINTS + col, JOINTS.index(j2)] += (
+                            -rb * act.motor_inertia * T * acc_u[i2]
+                        )
+                    D[4 * N_JOINTS + col, col] += rb
+            tip_row = 5 * N_JOINTS + PLANES.index(JOINT_PLANE[pl.joints[0]])
+            C[tip_row, off + pl.n_rod - 2] = 1.0  # w at the last node
+        return StateSpace(A=Afull, B=Bfull, C=C, D=D)
+
+    def _build_discrete(self) -> None:
+        nx, nu = self._nx, N_JOINTS
+        aug = np.zeros((nx + nu, nx + nu))
+        aug[:nx, :nx] = self._ss.A
+        aug[:nx, nx:] = self._ss.B
+        E = scipy.linalg.expm(aug * self.dt)
+        self.Ad = E[:nx, :nx].copy()
+        self.Bd = E[:nx, nx:].copy()
+        # one matrix gives the next state and the outputs at the next sample (input held)
+        W = np.zeros((nx + N_OUTPUTS, nx + nu))
+        W[:nx, :nx] = self.Ad
+        W[:nx, nx:] = self.Bd
+        W[nx:, :nx] = self._ss.C @ self.Ad
+        W[nx:, nx:] = self._ss.C @ self.Bd + self._ss.D
+        self._W = np.ascontiguousarray(W)
+
+    # --- public API ---------------------------------------------------------------------------
+    def state_space(self) -> StateSpace:
+        """The continuous-time model (copies), for validation and analysis."""
+        ss = self._ss
+        return StateSpace(A=ss.A.copy(), B=ss.B.copy(), C=ss.C.copy(), D=ss.D.copy())
+
+    @property
+    def n_states(self) -> int:
+        return self._nx
+
+    @property
+    def state(self) -> F64:
+        """A copy of the current state vector (layout: :class:`StateSpace`)."""
+        return self._x_view.copy()
+
+    def set_state(self, x: ArrayLike, tau_m: ArrayLike | None = None) -> None:
+        """Set the state (and the torque assumed held for the outputs); time is kept."""
+        arr = np.asarray(x, dtype=np.float64)
+        if arr.shape != (self._nx,):
+            raise ContractError(f"state: shape {arr.shape}, expected ({self._nx},)")
+        if not np.all(np.isfinite(arr)):
+            raise ContractError("state: non-finite values")
+        self._x_view[:] = arr
+        self._u_view[:] = 0.0 if tau_m is None else self._check_tau(tau_m)
+        self._outputs = self._outputs_now()
+
+    @property
+    def t(self) -> float:
+        """Simulated time [s] (sample count times dt, no accumulated rounding)."""
+        return self._k * self.dt
+
+    @property
+    def k(self) -> int:
+        """Number of steps since the last reset."""
+        return self._k
+
+    @property
+    def outputs(self) -> RodOutputs:
+        """Outputs at the current sample."""
+        return self._outputs
+
+    @property
+    def output_vector(self) -> F64:
+        """The current outputs as one (22,) vector (rows of :class:`StateSpace` ``C``). A view:
+        do not write to it; it is replaced (not overwritten) by the next step."""
+        return self._y
+
+    def holding_torque(self, angles: ArrayLike) -> F64:
+        """Motor torques [N m] that hold the static shape of :meth:`reset` at ``angles``.
+
+        Cabled joints: ``tau_m = M / T`` with M the station moments that give these angles.
+        Uncabled joints: 0 (a free motor at rest needs no torque)."""
+        return self._static(angles)[1]
+
+    def reset(self, angles: ArrayLike | None = None) -> None:
+        """Back to t = 0 at rest: straight, or the static shape with the given station angles.
+
+        ``angles`` (4,) [rad], ordered like JOINTS. For cabled joints the rod takes the static
+        shape under station moments that give these angles (with both stations of a plane cabled
+        the two moments are solved together); uncabled joints set their free motor's angle to
+        ``T * angle``. Outputs are evaluated with :meth:`holding_torque` held, of which the state
+        is an equilibrium; a later :meth:`step` with other torques moves the rod.
+        """
+        x, tau = self._static(angles)
+        self._k = 0
+        self._x_view[:] = x
+        self._u_view[:] = tau
+        self._outputs = self._outputs_now()
+
+    def _static(self, angles: ArrayLike | None) -> tuple[F64, F64]:
+        x = np.zeros(self._nx)
+        tau = np.zeros(N_JOINTS)
+        if angles is None:
+            return x, tau
+        ang = np.asarray(angles, dtype=np.float64)
+        if ang.shape != (N_JOINTS,):
+            raise ContractError(f"angles: shape {ang.shape}, expected ({N_JOINTS},)")
+        if not np.all(np.isfinite(ang)):
+            raise ContractError(f"angles: non-finite values in {ang.tolist()}")
+        for pl, off in zip(self._planes, self._plane_offset, strict=True):
+            n = pl.M.shape[0]
+            cols = [JOINTS.index(j) for j in pl.joints]
+            cab = [i for i in range(2) if pl.cabled[i]]
+            q = np.zeros(n)
+            if cab:
+                Krod = pl.K_rod
+                # unit station moments -> rod slopes; solve for the moments that give the angles
+                Fm = np.zeros((pl.n_rod, len(cab)))
+                for c, i in enumerate(cab):
+                    Fm[pl.slope_dof[i], c] = 1.0
+                Q = np.linalg.solve(Krod, Fm)
+                S = Q[[pl.slope_dof[i] for i in cab], :]
+                target = ang[[cols[i] for i in cab]]
+                moments = np.linalg.solve(S, target)
+                q[: pl.n_rod] = Q @ moments
+                for c, i in enumerate(cab):
+                    tau[cols[i]] = moments[c] / pl.transmission[i]
+            for i in range(2):
+                md = pl.motor_dof[i]
+                if md is not None:
+                    q[md] = pl.transmission[i] * ang[cols[i]]
+            x[off:off + n] = q
+        return x, tau
+
+    def _check_tau(self, tau_m: ArrayLike) -> F64:
+        arr = np.asarray(tau_m, dtype=np.float64)
+        if arr.shape != (N_JOINTS,):
+            raise ContractError(f"tau_m: shape {arr.shape}, expected ({N_JOINTS},)")
+        if not np.isfinite(arr).all():
+            raise ContractError(f"tau_m: non-finite value(s) in {arr.tolist()}")
+        return arr
+
+    def _outputs_now(self) -> RodOutputs:
+        y = self._ss.C @ self._x_view + self._ss.D @ self._u_view
+        return self._pack(y)
+
+    def _pack(self, y: F64) -> RodOutputs:
+        self._y = y
+        return RodOutputs(
+            self._k * self.dt, y[0:4], y[4:8], y[8:12], y[12:16], y[16:20], y[20:22]
+        )
+
+    def step(self, tau_m: ArrayLike) -> RodOutputs:
+        """Advance one dt with the motor torques ``tau_m`` (4,) [N m] held; return the outputs.
+
+        Raises :class:`ContractError` for a wrong shape or NaN/inf (nothing is applied then)."""
+        arr = np.asarray(tau_m, dtype=np.float64)
+        # cheap screen (NaN/inf make the square sum non-finite); the full check names the value
+        if arr.shape != (N_JOINTS,) or not math.isfinite(arr @ arr):
+            self._check_tau(arr)
+        self._u_view[:] = arr
+        z = self._W @ self._xu
+        self._x_view[:] = z[: self._nx]
+        self._k += 1
+        nx = self._nx
+        self._y = z[nx:]
+        out = RodOutputs(
+            self._k * self.dt, z[nx:nx + 4], z[nx + 4:nx + 8], z[nx + 8:nx + 12],
+            z[nx + 12:nx + 16], z[nx + 16:nx + 20], z[nx + 20:nx + 22],
+        )
+        self._outputs = out
+        return out
+
+    # --- shape and energy -----------------------------------------------------------------------
+    def _rod_q(self, plane_index: int, velocity: bool = False) -> F64:
+        pl = self._planes[plane_index]
+        off = self._plane_offset[plane_index]
+        n = pl.M.shape[0]
+        base = off + (n if velocity else 0)
+        return self._x_view[base:base + pl.n_rod]
+
+    def shape(self, n_points: int = 50) -> F64:
+        """Backbone points (n_points, 3): x = arc length s [m] (small deflection), y(s), z(s) [m].
+
+        Interpolated with the elements' own Hermite shape functions."""
+        if isinstance(n_points, bool) or int(n_points) != n_points or n_points < 2:
+            raise ContractError(f"n_points: {n_points!r} must be an integer >= 2")
+        n_points = int(n_points)
+        L = self.robot.rod.length
+        ne = self.n_elements
+        h = L / ne
+        s = np.linspace(0.0, L, n_points)
+        e = np.minimum((s / h).astype(int), ne - 1)
+        xi = s / h - e
+        N1 = 1 - 3 * xi**2 + 2 * xi**3
+        N2 = h * (xi - 2 * xi**2 + xi**3)
+        N3 = 3 * xi**2 - 2 * xi**3
+        N4 = h * (-(xi**2) + xi**3)
+        out = np.empty((n_points, 3))
+        out[:, 0] = s
+        for p in range(2):
+            q = np.concatenate(([0.0, 0.0], self._rod_q(p)))
+            w0, t0, w1, t1 = q[2 * e], q[2 * e + 1], q[2 * e + 2], q[2 * e + 3]
+            out[:, 1 + p] = N1 * w0 + N2 * t0 + N3 * w1 + N4 * t1
+        return out
+
+    def rod_energy(self) -> F64:
+        """Kinetic plus strain energy of the rod alone, per plane (y, z) [J]."""
+        out = np.empty(2)
+        for p, pl in enumerate(self._planes):
+            q = self._rod_q(p)
+            v = self._rod_q(p, velocity=True)
+            out[p] = 0.5 * (v @ pl.M_rod @ v + q @ pl.K_rod @ q)
+        return out
+
+    def energy(self, Kp: ArrayLike, Jeff: ArrayLike, setpoint: ArrayLike) -> F64:
+        """The Lyapunov energy V of (25) per joint [J].
+
+        ``V_j = (rod energy of j's plane) + 1/2 Kp_j (y'(s_j) - y'_d,j)^2 + 1/2 Jeff_j y_t'(s_j)^2``
+        with the effective boundary gains of (23). Scalars broadcast over the four joints. (With
+        both stations of a plane under control, the plane's total is the rod energy once plus
+        both joints' boundary terms.)"""
+        kp = np.broadcast_to(np.asarray(Kp, dtype=np.float64), (N_JOINTS,))
+        je = np.broadcast_to(np.asarray(Jeff, dtype=np.float64), (N_JOINTS,))
+        sp = np.broadcast_to(np.asarray(setpoint, dtype=np.float64), (N_JOINTS,))
+        rod = self.rod_energy()
+        ss = self._ss
+        ang = ss.C[0:4] @ self._x_view
+        rate = ss.C[4:8] @ self._x_view
+        plane = np.array([PLANES.index(JOINT_PLANE[j]) for j in JOINTS])
+        return rod[plane] + 0.5 * kp * (ang - sp) ** 2 + 0.5 * je * rate**2
+
+    # --- analysis ----------------------------------------------------------------------------
+    def natural_frequencies(self, plane: str = "y") -> F64:
+        """Undamped natural frequencies [Hz] of one plane with the motors as they are attached
+        (uncabled free motors give zero-frequency rigid modes, dropped)."""
+        pl = self._planes[PLANES.index(plane)]
+        w2 = scipy.linalg.eigh(pl.K, pl.M, eigvals_only=True)
+        w2 = w2[w2 > 1e-9 * max(1.0, float(np.max(np.abs(w2))))]
+        return np.sqrt(np.sort(w2)) / (2 * math.pi)
+
+
+def cantilever_root_frequencies(robot: RobotDescription, roots: ArrayLike) -> F64:
+    """``f_n = l_n^2 / (2 pi L^2) sqrt(EI / rhoA)`` [Hz] for dimensionless roots l_n = beta L."""
+    L = robot.rod.length
+    lam = np.asarray(roots, dtype=np.float64)
+    return lam**2 / (2 * math.pi * L**2) * math.sqrt(
+        robot.rod.bending_stiffness / robot.rod.mass_per_length
+    )

@@ -1,0 +1,469 @@
+"""The PDC (proportional-derivative-coupling) boundary law of Gravagne, Rahn and Walker (ICRA 2001).
+
+ROS-free. Equation numbers are the paper's (``shared/paper/good-vibrations.txt``, sections 3-4).
+
+Per joint, with the backbone angle ``y'`` [rad] at the joint's station s, its rate ``y_t'``
+[rad/s] (the driver's estimate, never differentiated here) and the differential cable tension F [N]:
+
+    tau_m = -kp (y' - y'_d) - kd y_t' - kc F                                           (21)
+
+``kp`` [N m/rad], ``kd`` [N m s/rad], ``kc`` [m] >= 0; ``tau_m`` is the motor torque [N m],
+saturated at the amplifier's limit ``kt * current_limit``. Substituted into the actuator model
+``J th_m'' + B th_m' + (b/r) F = tau_m`` with ``th_m = (r a / b) y'`` (18)-(20), the rod sees at
+its boundary a spring Kp, a damper Kd and an inertia Jeff (22)-(23):
+
+    Kp = a kp / (kc + b/r)            [N m/rad]
+    Kd = (B r a^2/b + a kd) / (kc + b/r)   [N m s/rad]
+    Jeff = (J r a^2/b) / (kc + b/r)   [kg m^2]
+
+so the coupling gain kc scales the whole boundary impedance by ``(b/r)/(kc + b/r)``: the heavily
+geared motor yields to the rod, and the boundary damper Kd soaks up the vibration (26).
+
+Arrays are ordered like the joint tuple they were built for (the node's ``joints`` parameter).
+"""
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from typing import NamedTuple
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from tentacle_msgs_py.errors import ContractError
+from tentacle_msgs_py.names import JOINT_PLANE, JOINTS
+from tentacle_msgs_py.robot import Actuator, RobotDescription
+from tentacle_msgs_py.validate import (
+    check_finite,
+    check_finite_array,
+    check_joint_names,
+    check_non_negative,
+    check_positive,
+)
+
+FloatArray = NDArray[np.float64]
+
+#: gain name -> SI unit, as in the parameters ``gains.<joint>.<name>``.
+GAIN_UNITS: dict[str, str] = {"kp": "N m/rad", "kd": "N m s/rad", "kc": "m"}
+
+#: The paper's compromise gains read in our units (PHYSICS.md): kp [N m/rad], kd [N m s/rad].
+PAPER_KP = 0.38
+PAPER_KD = 0.04
+#: ... and kc = 6 b/r [m] (the paper's "kc = 6.0" in units of the tension lever b/r).
+PAPER_KC_OVER_LEVER = 6.0
+
+
+#: Largest gain the node's parameter descriptors admit (far beyond any useful value; a typo guard).
+GAIN_LIMITS: dict[str, float] = {"kp": 100.0, "kd": 10.0, "kc": 1.0}
+
+
+def validate_gain(value: float, *, what: str = "gain", hi: float | None = None) -> float:
+    """A gain is finite and >= 0 (21), and <= ``hi`` when given; returns it as float, else
+    :class:`ContractError` naming ``what`` and the value."""
+    if isinstance(value, bool):
+        raise ContractError(f"{what}: {value!r} is not a number")
+    v = check_non_negative(value, what=what)
+    if hi is not None and v > hi:
+        raise ContractError(f"{what}: {v} is above the limit {hi}")
+    return float(v)
+
+
+@dataclass(frozen=True)
+class PdcGains:
+    """The motor-side gains of (21) for one joint.
+
+    kp: proportional gain [N m/rad]; kd: rate gain [N m s/rad]; kc: tension coupling [m]
+    (motor torque per newton of differential tension). All finite and >= 0.
+    """
+
+    kp: float = PAPER_KP
+    kd: float = PAPER_KD
+    kc: float = 0.0
+
+    def __post_init__(self) -> None:
+        for name in ("kp", "kd", "kc"):
+            v = validate_gain(getattr(self, name), what=f"{name} [{GAIN_UNITS[name]}]")
+            object.__setattr__(self, name, v)
+
+    @classmethod
+    def paper(cls, actuator: Actuator, *, coupled: bool = True) -> PdcGains:
+        """The paper's gains: kp 0.38, kd 0.04 and kc = 6 b/r (``coupled``) or 0."""
+        kc = PAPER_KC_OVER_LEVER * actuator.tension_lever if coupled else 0.0
+        return cls(PAPER_KP, PAPER_KD, kc)
+
+    def replace(self, **changes: float) -> PdcGains:
+        """A validated copy with some gains changed (unknown names raise ContractError)."""
+        unknown = sorted(set(changes) - set(GAIN_UNITS))
+        if unknown:
+            raise ContractError(f"unknown gain(s) {unknown} (known: kp, kd, kc)")
+        kw = {"kp": self.kp, "kd": self.kd, "kc": self.kc, **changes}
+        return PdcGains(**kw)
+
+
+class BoundaryGains(NamedTuple):
+    """The boundary impedance the rod sees (23): Kp [N m/rad], Kd [N m s/rad], Jeff [kg m^2]."""
+
+    Kp: float
+    Kd: float
+    Jeff: float
+
+
+def effective_boundary_gains(gains: PdcGains, actuator: Actuator) -> BoundaryGains:
+    """(23): the spring, damper and inertia that (21) puts at the rod's boundary.
+
+    ``c = kc + b/r`` [m]; ``Kp = a kp / c``, ``Kd = (B r a^2/b + a kd) / c``,
+    ``Jeff = (J r a^2/b) / c``.
+    """
+    a, b, r = actuator.cable_offset, actuator.pulley_radius, actuator.gear_ratio
+    c = gains.kc + b / r  # (23) common denominator [m]
+    Kp = a * gains.kp / c  # (23)
+    Kd = (actuator.motor_friction * r * a * a / b + a * gains.kd) / c  # (23)
+    Jeff = (actuator.motor_inertia * r * a * a / b) / c  # (23)
+    return BoundaryGains(Kp, Kd, Jeff)
+
+
+def gains_for_impedance(Kp: float, Kd: float, Jeff: float, actuator: Actuator) -> PdcGains:
+    """The inverse of (23): the (kp, kd, kc) that give the boundary impedance (Kp, Kd, Jeff).
+
+    Jeff alone fixes the denominator: ``c = kc + b/r = J r a^2 / (b Jeff)``, so
+    ``kc = J r a^2/(b Jeff) - b/r``; then ``kp = Kp c / a`` and ``kd = (Kd c - B r a^2/b) / a``.
+
+    Reachable with non-negative gains only when ``0 < Jeff <= J (r a/b)^2`` (kc >= 0: the law
+    can soften the reflected motor inertia, never stiffen it) and ``Kd >= B (r a/b)^2 (b/r)/c``
+    (the motor's own friction is a floor on the damping). Otherwise :class:`ContractError`
+    says which bound is broken and by how much. Units: Kp [N m/rad], Kd [N m s/rad],
+    Jeff [kg m^2].
+    """
+    Kp = check_non_negative(Kp, what="Kp [N m/rad]")
+    Kd = check_non_negative(Kd, what="Kd [N m s/rad]")
+    Jeff = check_positive(Jeff, what="Jeff [kg m^2]")
+    a, b, r = actuator.cable_offset, actuator.pulley_radius, actuator.gear_ratio
+    J, B = actuator.motor_inertia, actuator.motor_friction
+    lever = b / r
+    if J == 0.0:
+        raise ContractError(
+            f"Jeff: {Jeff} kg m^2 cannot be reached: the motor inertia J is 0, so Jeff = 0 for "
+            "every kc and Jeff does not fix kc"
+        )
+    jeff_max = J * r * a * a / b / lever  # Jeff at kc = 0, = J (r a/b)^2
+    c = J * r * a * a / (b * Jeff)  # (23) solved for kc + b/r
+    kc = c - lever
+    if kc < 0.0:
+        raise ContractError(
+            f"Jeff: {Jeff} kg m^2 needs kc = {kc:.6g} m < 0; the largest reachable Jeff is "
+            f"J (r a/b)^2 = {jeff_max:.6g} kg m^2 (kc = 0)"
+        )
+    kd_floor = B * r * a * a / b / c  # Kd at kd = 0
+    kd = (Kd * c - B * r * a * a / b) / a
+    if kd < 0.0:
+        raise ContractError(
+            f"Kd: {Kd} N m s/rad needs kd = {kd:.6g} N m s/rad < 0; with Jeff = {Jeff} kg m^2 "
+            f"the motor friction alone gives Kd = {kd_floor:.6g} N m s/rad"
+        )
+    kp = Kp * c / a
+    return PdcGains(kp=kp, kd=kd, kc=kc)
+
+
+def steady_state_error(y_d: ArrayLike, Kp: ArrayLike, EI: float, L: ArrayLike) -> FloatArray:
+    """(31): the angle error ``y'(s) - y'_d`` [rad] the closed loop settles at.
+
+    ``y'(L) - y'_d = -y'_d / (1 + Kp L / EI)`` with y_d [rad], Kp [N m/rad], EI [N m^2] and
+    L the arc length [m] of the station the cables end at (the rod's length for the tip).
+    The static shape under a pure end moment M is an arc with ``y'(L) = M L / EI``, exact also
+    at large deflection; this function broadcasts like numpy. Returns a float64 array (0-d for
+    scalars: use ``float()``).
+    """
+    yd = check_finite_array(y_d, what="y_d [rad]")
+    kp = check_finite_array(Kp, what="Kp [N m/rad]")
+    length = check_finite_array(L, what="L [m]")
+    EI = check_positive(EI, what="EI [N m^2]")
+    if np.any(kp < 0.0):
+        raise ContractError(f"Kp [N m/rad]: {kp.tolist()} must be >= 0")
+    if np.any(length <= 0.0):
+        raise ContractError(f"L [m]: {length.tolist()} must be > 0")
+    return np.asarray(-yd / (1.0 + kp * length / EI), dtype=np.float64)  # (31)
+
+
+def predicted_final_angle(y_d: ArrayLike, Kp: ArrayLike, EI: float, L: ArrayLike) -> FloatArray:
+    """The angle [rad] the loop settles at: ``y'_d + (31) = y'_d (Kp L/EI) / (1 + Kp L/EI)``."""
+    yd = check_finite_array(y_d, what="y_d [rad]")
+    return np.asarray(yd + steady_state_error(yd, Kp, EI, L), dtype=np.float64)
+
+
+def coupled_steady_state_error(
+    y_d: ArrayLike, Kp: ArrayLike, EI: float, stations: ArrayLike
+) -> FloatArray:
+    """(31) for several cabled stations in ONE bending plane (the two-section robot).
+
+    A moment M_j at station s_j turns the cantilever's slope at x by ``M_j min(x, s_j)/EI``, so
+    the static angles are ``y' = C M`` with ``C_ij = min(s_i, s_j)/EI``; each boundary acts as
+    the spring ``M = -Kp (y' - y'_d)`` (24 at rest), hence ``e = y' - y'_d = -(I + C Kp)^-1 y'_d``.
+    For one station this is exactly (31). Units as :func:`steady_state_error`.
+    """
+    yd = check_finite_array(y_d, what="y_d [rad]").ravel()
+    kp = check_finite_array(Kp, what="Kp [N m/rad]").ravel()
+    s = check_finite_array(stations, what="stations [m]").ravel()
+    EI = check_positive(EI, what="EI [N m^2]")
+    if not yd.shape == kp.shape == s.shape:
+        raise ContractError(
+            f"y_d, Kp, stations: lengths {yd.size}, {kp.size}, {s.size} must be equal"
+        )
+    if np.any(kp < 0.0) or np.any(s <= 0.0):
+        raise ContractError(f"Kp {kp.tolist()} must be >= 0 and stations {s.tolist()} > 0")
+    C = np.minimum.outer(s, s) / EI
+    return np.asarray(-np.linalg.solve(np.eye(s.size) + C * kp[None, :], yd), dtype=np.float64)
+
+
+def boundary_energy(
+    error: ArrayLike,
+    rate: ArrayLike,
+    Kp: ArrayLike,
+    Jeff: ArrayLike,
+    *,
+    tension: ArrayLike | None = None,
+    cable_offset: ArrayLike | None = None,
+    EI: float | None = None,
+    station: ArrayLike | None = None,
+) -> FloatArray:
+    """The part of the Lyapunov energy V of (25) that boundary signals can measure [J].
+
+    (25) is ``V = 1/2 int_0^L (rhoA y_t^2 + EI y''^2) dx + 1/2 Kp e^2 + 1/2 Jeff y_t'(L)^2``.
+    The rod's distributed kinetic energy ``1/2 int rhoA y_t^2`` and the vibrating part of its
+    strain energy need the whole shape, which no boundary sensor sees. This function evaluates:
+
+    * always: ``1/2 Kp e^2 + 1/2 Jeff y_t'^2`` (the virtual spring and the effective motor
+      inertia), with e = y' - y'_d [rad] and y_t' the angle rate [rad/s];
+    * when ``tension``, ``cable_offset``, ``EI`` and ``station`` are all given, plus the
+      QUASI-STATIC strain estimate ``(a F)^2 s / (2 EI)``: the strain energy of the arc the
+      measured boundary moment ``a F`` [N m] would hold at rest (uniform curvature aF/EI over
+      [0, s]). It ignores the moments of other stations in the same plane.
+
+    At rest the second form equals V of (25) exactly (no kinetic energy, constant curvature);
+    while the rod vibrates it misses the kinetic energy and the modal strain, so it is NOT
+    guaranteed to decrease as (26) says V does.
+    """
+    e = check_finite_array(error, what="error [rad]")
+    w = check_finite_array(rate, what="rate [rad/s]")
+    kp = check_finite_array(Kp, what="Kp [N m/rad]")
+    jeff = check_finite_array(Jeff, what="Jeff [kg m^2]")
+    v = 0.5 * kp * e * e + 0.5 * jeff * w * w  # (25) boundary terms
+    extras = (tension, cable_offset, EI, station)
+    if any(x is not None for x in extras):
+        if any(x is None for x in extras):
+            raise ContractError(
+                "boundary_energy: the strain estimate needs tension, cable_offset, EI and station"
+            )
+        F = check_finite_array(tension, what="tension [N]")
+        a = check_finite_array(cable_offset, what="cable_offset [m]")
+        s = check_finite_array(station, what="station [m]")
+        ei = check_positive(EI, what="EI [N m^2]")
+        M = a * F
+        v = v + M * M * s / (2.0 * ei)  # static arc: int_0^s M^2/(2 EI) dx
+    return np.asarray(v, dtype=np.float64)
+
+
+def pdc_torque(
+    angle: ArrayLike,
+    rate: ArrayLike,
+    tension: ArrayLike,
+    setpoint: ArrayLike,
+    kp: ArrayLike,
+    kd: ArrayLike,
+    kc: ArrayLike,
+    torque_limit: ArrayLike | None = None,
+) -> tuple[FloatArray, NDArray[np.bool_]]:
+    """(21), vectorised: ``tau_m = -kp (y' - y'_d) - kd y_t' - kc F`` [N m], then saturation.
+
+    angle, setpoint [rad]; rate [rad/s]; tension F [N]; kp [N m/rad], kd [N m s/rad], kc [m];
+    torque_limit [N m] (>= 0) or None for none. Returns ``(tau, saturated)``: the command
+    clipped to +-torque_limit and where the clip acted. Inputs are not re-validated here (the hot
+    path); :class:`PdcLaw` validates what enters it.
+    """
+    e = np.asarray(angle, dtype=np.float64) - np.asarray(setpoint, dtype=np.float64)
+    tau = -np.asarray(kp) * e - np.asarray(kd) * np.asarray(rate) - np.asarray(kc) * np.asarray(
+        tension
+    )  # (21)
+    tau = np.asarray(tau, dtype=np.float64)
+    if torque_limit is None:
+        return tau, np.zeros(tau.shape, dtype=bool)
+    lim = np.asarray(torque_limit, dtype=np.float64)
+    saturated = np.abs(tau) > lim
+    return np.clip(tau, -lim, lim), saturated
+
+
+class PdcOutput(NamedTuple):
+    """One sample's result. Arrays ordered like :attr:`PdcLaw.joints`; absent joints are NaN."""
+
+    stamp_ns: int
+    tau: FloatArray  #: motor torque command [N m], saturated
+    saturated: NDArray[np.bool_]  #: the saturation clipped this joint's command
+    error: FloatArray  #: y' - y'_d [rad]
+    V: FloatArray  #: measurable part of (25) [J], see boundary_energy
+    present: NDArray[np.bool_]  #: joints this sample carried
+
+
+class PdcLaw:
+    """(21) for a set of joints, with its setpoints and gains (stateful, ROS-free).
+
+    The law has no memory: each :meth:`update` uses only that sample's angle, the driver's rate
+    estimate and the tension, so a pause in the samples cannot produce a derivative spike, and a
+    gain or setpoint change acts on the next sample with exactly the torque the law gives for
+    the new values (no transient of its own). Setpoints start at 0 rad.
+    """
+
+    def __init__(
+        self,
+        joints: Sequence[str],
+        robot: RobotDescription,
+        gains: Mapping[str, PdcGains] | None = None,
+        *,
+        energy_includes_strain: bool = True,
+    ) -> None:
+        self.joints: tuple[str, ...] = check_joint_names(joints, JOINTS, what="PdcLaw joints")
+        if not self.joints:
+            raise ContractError("PdcLaw joints: empty; name at least one joint")
+        self.robot = robot
+        self.energy_includes_strain = energy_includes_strain
+        self._index = {j: i for i, j in enumerate(self.joints)}
+        acts = [robot.actuator(j) for j in self.joints]
+        n = len(self.joints)
+        self.torque_limit: FloatArray = np.array([a.torque_limit for a in acts])
+        self.cable_offset: FloatArray = np.array([a.cable_offset for a in acts])
+        self.station: FloatArray = np.array([robot.station_position(j) for j in self.joints])
+        self.cabled: NDArray[np.bool_] = np.array([robot.is_cabled(j) for j in self.joints])
+        self._gains: list[PdcGains] = [PdcGains.paper(a) for a in acts]
+        self.setpoint: FloatArray = np.zeros(n)
+        self.kp = np.zeros(n)
+        self.kd = np.zeros(n)
+        self.kc = np.zeros(n)
+        self.Kp = np.zeros(n)
+        self.Kd = np.zeros(n)
+        self.Jeff = np.zeros(n)
+        self.steady_state_error: FloatArray = np.zeros(n)
+        self.last_stamp_ns: int | None = None
+        self.last: PdcOutput | None = None
+        if gains is not None:
+            unknown = sorted(set(gains) - set(self.joints))
+            if unknown:
+                raise ContractError(f"gains for joint(s) {unknown} not in {list(self.joints)}")
+            for j, g in gains.items():
+                self._gains[self._index[j]] = g
+        self._refresh()
+
+    # --- configuration -------------------------------------------------------------------------
+    def index(self, joint: str) -> int:
+        """Position of ``joint`` in the arrays."""
+        try:
+            return self._index[joint]
+        except KeyError:
+            raise ContractError(
+                f"joint {joint!r} is not controlled here (joints: {list(self.joints)})"
+            ) from None
+
+    def gains(self, joint: str) -> PdcGains:
+        """The gains of ``joint``."""
+        return self._gains[self.index(joint)]
+
+    def set_gains(self, joint: str, gains: PdcGains) -> None:
+        """New gains for ``joint``; they act from the next :meth:`update`."""
+        if not isinstance(gains, PdcGains):
+            raise ContractError(f"gains for {joint!r}: {gains!r} is not a PdcGains")
+        self._gains[self.index(joint)] = gains
+        self._refresh()
+
+    def set_setpoints(self, targets: Mapping[str, float]) -> None:
+        """Set y'_d [rad] for some joints (the others keep theirs). Atomic: all or none."""
+        new = self.setpoint.copy()
+        for j, v in targets.items():
+            new[self.index(j)] = check_finite(v, what=f"setpoint {j} [rad]")
+        self.setpoint = new
+        self._refresh_static()
+
+    def _refresh(self) -> None:
+        for i, (j, g) in enumerate(zip(self.joints, self._gains, strict=True)):
+            self.kp[i], self.kd[i], self.kc[i] = g.kp, g.kd, g.kc
+            self.Kp[i], self.Kd[i], self.Jeff[i] = effective_boundary_gains(
+                g, self.robot.actuator(j)
+            )
+        self._refresh_static()
+
+    def _refresh_static(self) -> None:
+        """(31) per joint; coupled over the cabled stations of a plane (two-section robot)."""
+        EI = self.robot.rod.bending_stiffness
+        sse = np.zeros(len(self.joints))
+        for plane in ("y", "z"):
+            idx = [i for i, j in enumerate(self.joints)
+                   if JOINT_PLANE[j] == plane and self.cabled[i]]
+            if idx:
+                sse[idx] = coupled_steady_state_error(
+                    self.setpoint[idx], self.Kp[idx], EI, self.station[idx]
+                )
+        for i in range(len(self.joints)):
+            if not self.cabled[i]:
+                # No cable on the rod: F = 0, so the motor rests where kp e = 0 (any angle if kp=0).
+                sse[i] = 0.0 if self.kp[i] > 0.0 else math.nan
+        self.steady_state_error = sse
+
+    @property
+    def predicted_angle(self) -> FloatArray:
+        """The angles [rad] the loop settles at for the current setpoints and gains, (31)."""
+        return self.setpoint + self.steady_state_error
+
+    # --- the law -------------------------------------------------------------------------------
+    def update(
+        self,
+        stamp_ns: int,
+        angle: ArrayLike,
+        rate: ArrayLike,
+        tension: ArrayLike,
+        present: ArrayLike | None = None,
+    ) -> PdcOutput:
+        """(21) for one sample; returns the saturated torques [N m] and the state.
+
+        stamp_ns: sample time [ns], strictly after the previous one; angle [rad], rate [rad/s]
+        (the driver's estimate), tension [N], ordered like :attr:`joints`. ``present``: which
+        joints this sample carries (default all); absent entries may be NaN and give NaN out.
+        """
+        stamp = int(stamp_ns)
+        if self.last_stamp_ns is not None and stamp <= self.last_stamp_ns:
+            raise ContractError(
+                f"sample stamp {stamp} ns is not after the previous {self.last_stamp_ns} ns"
+            )
+        n = len(self.joints)
+        mask = (
+            np.ones(n, dtype=bool)
+            if present is None
+            else np.asarray(present, dtype=bool).reshape(n)
+        )
+        arrays = []
+        for name, values in (("angle [rad]", angle), ("rate [rad/s]", rate),
+                             ("tension [N]", tension)):
+            arr = np.asarray(values, dtype=np.float64).reshape(n)
+            if not np.all(np.isfinite(arr[mask])):
+                bad = {j: float(v) for j, v, m in zip(self.joints, arr, mask, strict=True)
+                       if m and not math.isfinite(v)}
+                raise ContractError(f"sample {name}: non-finite value(s) {bad}")
+            arrays.append(np.where(mask, arr, 0.0))
+        y, w, F = arrays
+        tau, sat = pdc_torque(y, w, F, self.setpoint, self.kp, self.kd, self.kc,
+                              self.torque_limit)
+        e = y - self.setpoint
+        if self.energy_includes_strain:
+            V = boundary_energy(e, w, self.Kp, self.Jeff, tension=np.where(self.cabled, F, 0.0),
+                                cable_offset=self.cable_offset,
+                                EI=self.robot.rod.bending_stiffness, station=self.station)
+        else:
+            V = boundary_energy(e, w, self.Kp, self.Jeff)
+        nan = np.full(n, np.nan)
+        out = PdcOutput(
+            stamp_ns=stamp,
+            tau=np.where(mask, tau, nan),
+            saturated=sat & mask,
+            error=np.where(mask, e, nan),
+            V=np.where(mask, V, nan),
+            present=mask,
+        )
+        self.last_stamp_ns = stamp
+        self.last = out
+        return out

@@ -1,0 +1,120 @@
+"""ROS-free bookkeeping: pairing by stamp, setpoint checks, step sequences, the CLI's parser."""
+import math
+
+import pytest
+
+from tentacle_controller.pairing import StampPairer
+from tentacle_controller.sequence import Sequencer, StepSequence
+from tentacle_controller.setpoint_cli import parse_targets
+from tentacle_controller.setpoints import check_setpoint
+from tentacle_msgs_py import ContractError
+
+
+# --- pairing ---------------------------------------------------------------------------------
+def test_pairs_in_either_order_and_drops_stale_halves():
+    p: StampPairer[str, str] = StampPairer(capacity=4)
+    assert p.add_a(1, "a1") is None
+    assert p.add_b(1, "b1") == (1, "a1", "b1")
+    assert p.add_b(2, "b2") is None
+    assert p.add_a(3, "a3") is None
+    assert p.add_a(2, "a2") == (2, "a2", "b2")
+    assert p.add_b(3, "b3") == (3, "a3", "b3")
+    # a half older than the last pair is late; a half whose partner never comes is dropped
+    assert p.add_a(3, "again") is None and p.dropped_late == 1
+    assert p.add_a(4, "a4") is None
+    assert p.add_a(5, "a5") is None
+    assert p.add_b(5, "b5") == (5, "a5", "b5")
+    assert p.dropped_unpaired == 1 and p.pending == 0
+    assert p.paired == 4
+
+
+def test_pairer_capacity_bounds_memory():
+    p: StampPairer[int, int] = StampPairer(capacity=3)
+    for s in range(10):
+        p.add_a(s, s)
+    assert p.pending == 3 and p.dropped_unpaired == 7
+    assert p.add_b(9, 9) == (9, 9, 9)
+    p.add_a(20, 0)
+    p.clear()
+    assert p.pending == 0 and p.last_paired == 9
+
+
+# --- setpoints -------------------------------------------------------------------------------
+MAX = math.radians(20.0)
+
+
+def test_setpoint_accepts_partial_and_ignores_foreign_joints():
+    c = check_setpoint(["tip_y", "mid_y"], [0.1, 0.2], ("tip_y", "tip_z"), MAX)
+    assert c.targets == {"tip_y": 0.1} and c.ignored == ("mid_y",) and not c.clamped
+
+
+@pytest.mark.parametrize("names,pos,match", [
+    (["tip_q"], [0.1], "tip_q"),
+    (["tip_y"], [math.nan], "nan"),
+    (["tip_y"], [math.inf], "inf"),
+    (["tip_y", "tip_y"], [0.1, 0.1], "twice"),
+    (["tip_y"], [0.1, 0.2], "2 position"),
+    (["tip_y"], [0.35], "beyond max_setpoint"),  # 0.35 rad = 20.05 deg
+])
+def test_setpoint_refusals(names, pos, match):
+    with pytest.raises(ContractError, match=match):
+        check_setpoint(names, pos, ("tip_y",), MAX)
+
+
+def test_setpoint_clamp():
+    c = check_setpoint(["tip_y"], [-0.5], ("tip_y",), MAX, clamp=True)
+    assert c.targets == {"tip_y": -MAX} and c.clamped == {"tip_y": -0.5}
+
+
+# --- sequence --------------------------------------------------------------------------------
+def test_sequence_times_and_targets():
+    s = StepSequence.from_degrees([10.0, 20.0, 0.0], dwell=2.0, start_delay=1.0, repeat=2,
+                                  at_end="exit")
+    assert s.total_steps == 6 and s.end_time == 1.0 + 6 * 2.0
+    assert s.step_index(0.99) is None
+    assert s.step_index(1.0) == 0 and s.step_index(2.99) == 0 and s.step_index(3.0) == 1
+    assert s.step_index(100.0) == 5
+    assert s.target(4) == pytest.approx(math.radians(20.0))
+    assert not s.finished(12.99) and s.finished(13.0)
+    assert not StepSequence((0.1,), 1.0, at_end="hold").finished(1e9)
+    assert StepSequence((0.1,), 1.0, repeat=0).end_time == math.inf
+
+
+def test_sequencer_walk_and_clock_jump():
+    seq = Sequencer(StepSequence.from_degrees([10, 20, 0], dwell=1.0, start_delay=0.5))
+    seq.start(100.0)
+    got = [seq.poll(100.0 + t) for t in (0.0, 0.5, 0.7, 1.5)]
+    assert got[0] is None and got[2] is None
+    assert (got[1].k, got[1].slot, got[1].skipped) == (0, 0, 0)
+    assert got[1].target == pytest.approx(math.radians(10))
+    assert got[3].slot == 1
+    jump = seq.poll(110.0)  # the clock jumped past the last step
+    assert jump.slot == 2 and jump.skipped == 0 and jump.target == 0.0
+    assert seq.poll(111.0) is None
+    assert seq.poll(100.2) is None  # clock backwards: nothing new
+
+
+@pytest.mark.parametrize("kw,match", [
+    (dict(steps=(), dwell=1.0), "empty"),
+    (dict(steps=(0.1,), dwell=0.0), "dwell"),
+    (dict(steps=(math.nan,), dwell=1.0), "steps"),
+    (dict(steps=(0.1,), dwell=1.0, start_delay=-1.0), "start_delay"),
+    (dict(steps=(0.1,), dwell=1.0, repeat=-1), "repeat"),
+    (dict(steps=(0.1,), dwell=1.0, at_end="loop"), "at_end"),
+])
+def test_sequence_bad_parameters(kw, match):
+    with pytest.raises(ContractError, match=match):
+        StepSequence(**kw)
+
+
+# --- the CLI's argument parsing --------------------------------------------------------------
+def test_cli_parse_targets():
+    assert parse_targets(["tip_y=10", "mid_z=-5"]) == pytest.approx(
+        {"tip_y": math.radians(10), "mid_z": math.radians(-5)})
+    assert parse_targets(["tip_y=0.1"], radians=True) == {"tip_y": 0.1}
+    for bad, match in (("tip_y", "JOINT=VALUE"), ("tip_q=1", "tip_q"), ("tip_y=abc", "abc"),
+                       ("tip_y=nan", "not finite")):
+        with pytest.raises(ContractError, match=match):
+            parse_targets([bad])
+    with pytest.raises(ContractError, match="twice"):
+        parse_targets(["tip_y=1", "tip_y=2"])

@@ -193,10 +193,21 @@ class RodModel:
         self._nx = self._ss.A.shape[0]
         self._build_discrete()
         self._k = 0
-        self._xu = np.zeros(self._nx + N_JOINTS)
-        self._x_view = self._xu[: self._nx]
-        self._u_view = self._xu[self._nx:]
-        self._outputs: RodOutputs
+        # stepping storage. Twin planes (same actuators in y and z): one (nxp+2, 2) array whose
+        # columns are the y and z planes' [x; tau_mid; tau_tip]; in C order its input rows are
+        # (mid_y, mid_z, tip_y, tip_z) contiguous and its output rows come out in the canonical
+        # 22-vector order. Otherwise one flat [x; tau] vector and a block-diagonal matrix.
+        if self._twin:
+            self._xu = np.zeros((self._nxp + 2, 2))
+            flat = self._xu.reshape(-1)
+            self._u_view = flat[2 * self._nxp:2 * self._nxp + N_JOINTS]
+            self._x_part = self._xu[: self._nxp]
+        else:
+            self._xu = np.zeros(self._nx + N_JOINTS)
+            self._u_view = self._xu[self._nx:]
+            self._x_part = self._xu[: self._nx]
+        self._y: F64 = np.zeros(N_OUTPUTS)
+        self._out_cache: RodOutputs | None = None
         self.reset()
 
     # --- construction -----------------------------------------------------------------------
@@ -311,19 +322,44 @@ class RodModel:
 
     def _build_discrete(self) -> None:
         nx, nu = self._nx, N_JOINTS
-        aug = np.zeros((nx + nu, nx + nu))
-        aug[:nx, :nx] = self._ss.A
-        aug[:nx, nx:] = self._ss.B
-        E = scipy.linalg.expm(aug * self.dt)
-        self.Ad = E[:nx, :nx].copy()
-        self.Bd = E[:nx, nx:].copy()
-        # one matrix gives the next state and the outputs at the next sample (input held)
+        #: discrete (ZOH) state matrices of the whole model, layout of :class:`StateSpace`;
+        #: exp([[A, B], [0, 0]] dt) of each (decoupled) plane
+        self.Ad = np.zeros((nx, nx))
+        self.Bd = np.zeros((nx, nu))
+        for pl, off in zip(self._planes, self._plane_offset, strict=True):
+            n2 = 2 * pl.M.shape[0]
+            xs = slice(off, off + n2)
+            cols = [JOINTS.index(j) for j in pl.joints]
+            aug = np.zeros((n2 + 2, n2 + 2))
+            aug[:n2, :n2] = self._ss.A[xs, xs]
+            aug[:n2, n2:] = self._ss.B[xs][:, cols]
+            E = scipy.linalg.expm(aug * self.dt)
+            self.Ad[xs, xs] = E[:n2, :n2]
+            self.Bd[xs, cols] = E[:n2, n2:]
+        # One matrix gives the next state and the outputs at the next sample (input held):
+        # per plane, rows [x_next; 11 plane outputs], cols [x; u_mid; u_tip], the outputs in the
+        # order angle(mid, tip), rate, motor_angle, motor_rate, tension, tip. Built per plane so
+        # that identical planes give bit-identical matrices.
+        nxp = self._nxp = nx // 2
         W = np.zeros((nx + N_OUTPUTS, nx + nu))
-        W[:nx, :nx] = self.Ad
-        W[:nx, nx:] = self.Bd
-        W[nx:, :nx] = self._ss.C @ self.Ad
-        W[nx:, nx:] = self._ss.C @ self.Bd + self._ss.D
+        plane_W = []
+        for pl, off in zip(self._planes, self._plane_offset, strict=True):
+            xs = slice(off, off + nxp)
+            cols = [JOINTS.index(j) for j in pl.joints]
+            rows = [4 * f + c for f in range(5) for c in cols]
+            rows.append(5 * N_JOINTS + PLANES.index(JOINT_PLANE[pl.joints[0]]))
+            Ad, Bd = self.Ad[xs, xs], self.Bd[xs][:, cols]
+            Cp, Dp = self._ss.C[rows][:, xs], self._ss.D[rows][:, cols]
+            Wp = np.vstack((np.hstack((Ad, Bd)), np.hstack((Cp @ Ad, Cp @ Bd + Dp))))
+            plane_W.append(Wp)
+            W[xs, xs] = Ad
+            W[xs, [nx + c for c in cols]] = Bd
+            W[np.ix_([nx + r for r in rows], range(off, off + nxp))] = Wp[nxp:, :nxp]
+            W[np.ix_([nx + r for r in rows], [nx + c for c in cols])] = Wp[nxp:, nxp:]
         self._W = np.ascontiguousarray(W)
+        Wy, Wz = plane_W
+        self._twin = bool(np.array_equal(Wy, Wz))
+        self._W2 = np.ascontiguousarray(Wy)
 
     # --- public API ---------------------------------------------------------------------------
     def state_space(self) -> StateSpace:
@@ -338,7 +374,19 @@ class RodModel:
     @property
     def state(self) -> F64:
         """A copy of the current state vector (layout: :class:`StateSpace`)."""
-        return self._x_view.copy()
+        if self._twin:
+            return np.concatenate((self._x_part[:, 0], self._x_part[:, 1]))
+        return self._x_part.copy()
+
+    def _put_state(self, x: F64, tau: F64) -> None:
+        if self._twin:
+            self._x_part[:, 0] = x[: self._nxp]
+            self._x_part[:, 1] = x[self._nxp:]
+        else:
+            self._x_part[:] = x
+        self._u_view[:] = tau
+        self._y = self._ss.C @ x + self._ss.D @ tau
+        self._out_cache = None
 
     def set_state(self, x: ArrayLike, tau_m: ArrayLike | None = None) -> None:
         """Set the state (and the torque assumed held for the outputs); time is kept."""
@@ -347,9 +395,7 @@ class RodModel:
             raise ContractError(f"state: shape {arr.shape}, expected ({self._nx},)")
         if not np.all(np.isfinite(arr)):
             raise ContractError("state: non-finite values")
-        self._x_view[:] = arr
-        self._u_view[:] = 0.0 if tau_m is None else self._check_tau(tau_m)
-        self._outputs = self._outputs_now()
+        self._put_state(arr, np.zeros(N_JOINTS) if tau_m is None else self._check_tau(tau_m))
 
     @property
     def t(self) -> float:
@@ -364,7 +410,12 @@ class RodModel:
     @property
     def outputs(self) -> RodOutputs:
         """Outputs at the current sample."""
-        return self._outputs
+        if self._out_cache is None:
+            y = self._y
+            self._out_cache = RodOutputs(
+                self._k * self.dt, y[0:4], y[4:8], y[8:12], y[12:16], y[16:20], y[20:22]
+            )
+        return self._out_cache
 
     @property
     def output_vector(self) -> F64:
@@ -390,9 +441,7 @@ class RodModel:
         """
         x, tau = self._static(angles)
         self._k = 0
-        self._x_view[:] = x
-        self._u_view[:] = tau
-        self._outputs = self._outputs_now()
+        self._put_state(x, tau)
 
     def _static(self, angles: ArrayLike | None) -> tuple[F64, F64]:
         x = np.zeros(self._nx)
@@ -437,36 +486,30 @@ class RodModel:
             raise ContractError(f"tau_m: non-finite value(s) in {arr.tolist()}")
         return arr
 
-    def _outputs_now(self) -> RodOutputs:
-        y = self._ss.C @ self._x_view + self._ss.D @ self._u_view
-        return self._pack(y)
-
-    def _pack(self, y: F64) -> RodOutputs:
-        self._y = y
-        return RodOutputs(
-            self._k * self.dt, y[0:4], y[4:8], y[8:12], y[12:16], y[16:20], y[20:22]
-        )
+    def advance(self, tau_m: NDArray[np.float64]) -> None:
+        """:meth:`step` without building :class:`RodOutputs` (the hot path of offline loops);
+        read :attr:`output_vector` (or :attr:`outputs`) afterwards."""
+        # cheap screen (NaN/inf make the square sum non-finite); the full check names the value
+        if tau_m.shape != (N_JOINTS,) or not math.isfinite(tau_m @ tau_m):
+            self._check_tau(tau_m)
+        self._u_view[:] = tau_m
+        if self._twin:
+            z = self._W2 @ self._xu
+            self._x_part[:] = z[: self._nxp]
+            self._y = z.reshape(-1)[2 * self._nxp:]
+        else:
+            z = self._W @ self._xu
+            self._x_part[:] = z[: self._nx]
+            self._y = z[self._nx:]
+        self._k += 1
+        self._out_cache = None
 
     def step(self, tau_m: ArrayLike) -> RodOutputs:
         """Advance one dt with the motor torques ``tau_m`` (4,) [N m] held; return the outputs.
 
         Raises :class:`ContractError` for a wrong shape or NaN/inf (nothing is applied then)."""
-        arr = np.asarray(tau_m, dtype=np.float64)
-        # cheap screen (NaN/inf make the square sum non-finite); the full check names the value
-        if arr.shape != (N_JOINTS,) or not math.isfinite(arr @ arr):
-            self._check_tau(arr)
-        self._u_view[:] = arr
-        z = self._W @ self._xu
-        self._x_view[:] = z[: self._nx]
-        self._k += 1
-        nx = self._nx
-        self._y = z[nx:]
-        out = RodOutputs(
-            self._k * self.dt, z[nx:nx + 4], z[nx + 4:nx + 8], z[nx + 8:nx + 12],
-            z[nx + 12:nx + 16], z[nx + 16:nx + 20], z[nx + 20:nx + 22],
-        )
-        self._outputs = out
-        return out
+        self.advance(np.asarray(tau_m, dtype=np.float64))
+        return self.outputs
 
     # --- shape and energy -----------------------------------------------------------------------
     def _rod_q(self, plane_index: int, velocity: bool = False) -> F64:
@@ -474,7 +517,7 @@ class RodModel:
         off = self._plane_offset[plane_index]
         n = pl.M.shape[0]
         base = off + (n if velocity else 0)
-        return self._x_view[base:base + pl.n_rod]
+        return self.state[base:base + pl.n_rod]
 
     def shape(self, n_points: int = 50) -> F64:
         """Backbone points (n_points, 3): x = arc length s [m] (small deflection), y(s), z(s) [m].
@@ -522,8 +565,9 @@ class RodModel:
         sp = np.broadcast_to(np.asarray(setpoint, dtype=np.float64), (N_JOINTS,))
         rod = self.rod_energy()
         ss = self._ss
-        ang = ss.C[0:4] @ self._x_view
-        rate = ss.C[4:8] @ self._x_view
+        x = self.state
+        ang = ss.C[0:4] @ x
+        rate = ss.C[4:8] @ x
         plane = np.array([PLANES.index(JOINT_PLANE[j]) for j in JOINTS])
         return rod[plane] + 0.5 * kp * (ang - sp) ** 2 + 0.5 * je * rate**2
 

@@ -121,7 +121,7 @@ def run_closed_loop(
     t0 = model.t
     dt = model.dt
     pending = [np.zeros(N_JOINTS) for _ in range(delay_samples)]
-    step = model.step
+    advance = model.advance
     if hw is not None:
         kt = np.array([a.torque_constant for a in hw.robot.actuators])
         prev_angle = hw.decode_angle(hw.latest.encoder_counts)
@@ -141,22 +141,28 @@ def run_closed_loop(
             MEAS[k, 1] = rate  # type: ignore[index]
             MEAS[k, 2] = ten  # type: ignore[index]
             tau = controller(t, ang, rate, ten)
-        tau = np.asarray(tau, dtype=np.float64)
-        if tau.shape != (N_JOINTS,) or not math.isfinite(tau @ tau):
-            if tau.shape != (N_JOINTS,) or not np.all(np.isfinite(tau)):
-                raise ContractError(
-                    f"controller at t = {t:.6f} s returned {tau.tolist()}: expected 4 finite "
-                    "torques [N m]"
-                )
+        if type(tau) is not np.ndarray or tau.dtype != np.float64:
+            try:
+                tau = np.asarray(tau, dtype=np.float64)
+            except (TypeError, ValueError) as exc:
+                raise ContractError(f"controller at t = {t:.6f} s returned {tau!r}") from exc
         if delay_samples:
             pending.append(tau)
             tau = pending.pop(0)
-        if hw is None:
-            TAU[k] = tau
-            step(tau)
-        else:
-            hw.step(tau / kt)
-            TAU[k] = hw.applied_torque
+        try:
+            if hw is None:
+                advance(tau)
+                TAU[k] = tau
+            else:
+                if tau.shape != (N_JOINTS,) or not np.all(np.isfinite(tau)):
+                    model._check_tau(tau)
+                hw.step(tau / kt)
+                TAU[k] = hw.applied_torque
+        except ContractError as exc:
+            raise ContractError(
+                f"controller at t = {t - delay_samples * dt:.6f} s: {exc} (expected 4 finite "
+                "torques [N m])"
+            ) from None
     t_arr = t0 + dt * np.arange(n)
     if MEAS is None:
         m_ang, m_rate, m_ten = Y[:, 0:4], Y[:, 4:8], Y[:, 16:20]

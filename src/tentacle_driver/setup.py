@@ -20,6 +20,8 @@ setup(
     license="Apache-2.0",
     entry_points={
         "console_scripts": [
+            "tentacle_driver = tentacle_driver.driver_node:main",
+            "tentacle_serial_emulator = tentacle_driver.emulator:main",
         ],
     },
 )

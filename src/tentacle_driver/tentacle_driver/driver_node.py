@@ -1,0 +1,281 @@
+"""The ``tentacle_driver`` node: the only node that touches the robot (needs rclpy).
+
+A thin shell around :class:`tentacle_driver.core.DriverCore`: it declares the parameters, builds
+the backend (``sim``: rod_sim's raw topics; ``serial``: the I/O board), publishes
+``joint_states`` and ``cable_tension`` for every sample (same stamp: the sample time), forwards
+``motor_torque_cmd`` to the backend, serves ``~/enable`` and ``~/tare``, and publishes
+``/diagnostics`` about once a second (and at once when a fault latches or the link changes).
+See README.md for every parameter, key and rule.
+"""
+from __future__ import annotations
+
+import math
+import sys
+import threading
+import time
+from typing import Any
+
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rcl_interfaces.msg import ParameterDescriptor, ParameterType
+from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+from std_srvs.srv import SetBool, Trigger
+
+from tentacle_driver.backends.base import Backend, RawCommand, RawSample
+from tentacle_driver.calibration import DEFAULT_VELOCITY_CUTOFF
+from tentacle_driver.core import DriverConfig, DriverCore, Throttle
+from tentacle_msgs_py.convert import arrays_to_joint_state, time_to_ns
+from tentacle_msgs_py.errors import ContractError
+from tentacle_msgs_py.names import (
+    CABLE_TENSION,
+    DEFAULT_NAMESPACE,
+    DIAGNOSTICS,
+    JOINT_STATES,
+    MOTOR_TORQUE_CMD,
+)
+from tentacle_msgs_py.qos import DIAGNOSTICS_QOS, SAMPLE_QOS
+from tentacle_msgs_py.ros_params import (
+    declare_joints,
+    declare_robot_description,
+    float_descriptor,
+    int_descriptor,
+)
+from tentacle_msgs_py.runtime import run_node
+
+NODE_NAME = "tentacle_driver"
+
+
+def _desc(text: str, ptype: int, *, read_only: bool = True, dynamic: bool = False
+          ) -> ParameterDescriptor:
+    return ParameterDescriptor(description=text, type=ptype, read_only=read_only,
+                               dynamic_typing=dynamic)
+
+
+def _float_tuple(value: Any, what: str) -> tuple[float, ...]:
+    """A parameter that is one number or a list of numbers, as a tuple of floats."""
+    if isinstance(value, bool) or isinstance(value, str):
+        raise ContractError(f"{what}: {value!r} is not a number or a list of numbers")
+    if isinstance(value, int | float):
+        return (float(value),)
+    try:
+        out = tuple(float(v) for v in value)
+    except (TypeError, ValueError) as exc:
+        raise ContractError(f"{what}: {value!r} is not a number or a list of numbers") from exc
+    return out
+
+
+class DriverNode(Node):
+    """See the module docstring."""
+
+    def __init__(self) -> None:
+        super().__init__(NODE_NAME, namespace=DEFAULT_NAMESPACE)
+        robot = declare_robot_description(self)
+        joints = declare_joints(self)
+        P = ParameterType
+        backend = self.declare_parameter(
+            "backend", "sim", _desc("sim (rod_sim's raw topics) or serial (the I/O board)",
+                                    P.PARAMETER_STRING)).value
+        port = self.declare_parameter(
+            "port", "/dev/ttyACM0", _desc("serial device path (serial backend)",
+                                          P.PARAMETER_STRING)).value
+        baud = self.declare_parameter(
+            "baud", 921600, int_descriptor("serial baud rate (1 kHz needs >= 576000)", 1200,
+                                           100_000_000, read_only=True)).value
+        enable_on_start = self.declare_parameter(
+            "enable_on_start", False, _desc("start enabled (else call ~/enable)",
+                                            P.PARAMETER_BOOL)).value
+        timeout = self.declare_parameter(
+            "command_timeout", 0.02, float_descriptor(
+                "watchdog: zero torque after this long without a valid command [s, node clock]",
+                1e-4, 10.0, read_only=True)).value
+        amp = [robot.actuator(j).torque_limit for j in joints]
+        torque_limit = self.declare_parameter(
+            "torque_limit", amp, _desc(
+                "motor torque limit [N m]: one value, or one per joint of 'joints' "
+                "(default: each amplifier's kt * current_limit)",
+                P.PARAMETER_NOT_SET, dynamic=True)).value
+        max_angle_deg = self.declare_parameter(
+            "max_angle_deg", 25.0, float_descriptor(
+                "backbone angle limit [deg]: beyond it the driver disables and latches",
+                0.01, 180.0, read_only=True)).value
+        max_tension = self.declare_parameter(
+            "max_tension", float(robot.load_cell.range), float_descriptor(
+                "tension limit [N] (default: the load-cell range): reaching it disables and "
+                "latches", 1e-3, 1e6, read_only=True)).value
+        tare_samples = self.declare_parameter(
+            "tare_samples", 200, int_descriptor("samples averaged by a tare", 1, 100_000,
+                                                read_only=True)).value
+        tare_on_start = self.declare_parameter(
+            "tare_on_start", True, _desc("tare automatically once the first tare_samples "
+                                         "samples at zero current are in (current stays zero "
+                                         "until then)", P.PARAMETER_BOOL)).value
+        cutoff = self.declare_parameter(
+            "velocity_cutoff", DEFAULT_VELOCITY_CUTOFF, float_descriptor(
+                "velocity estimate: low-pass cutoff of the encoder difference [Hz]",
+                0.1, 1e5, read_only=True)).value
+        reconnect = self.declare_parameter(
+            "reconnect_period", 0.5, float_descriptor(
+                "serial: seconds between attempts to reopen the port", 0.01, 60.0,
+                read_only=True)).value
+        diag_period = self.declare_parameter(
+            "diagnostics_period", 1.0, float_descriptor(
+                "/diagnostics period [s, wall clock]", 0.05, 60.0, read_only=True)).value
+
+        tl = _float_tuple(torque_limit, "torque_limit")
+        config = DriverConfig(
+            joints=joints,
+            command_timeout=float(timeout),
+            torque_limit=tl,
+            max_angle=math.radians(float(max_angle_deg)),
+            max_tension=float(max_tension),
+            tare_samples=int(tare_samples),
+            tare_on_start=bool(tare_on_start),
+            velocity_cutoff=float(cutoff),
+            enable_on_start=bool(enable_on_start),
+        )
+        self.core = DriverCore(robot, config)
+        self.joints = self.core.joints
+        self._lock = threading.Lock()
+        self._wall = Clock(clock_type=ClockType.STEADY_TIME)
+        self._reject_log = Throttle(1.0)
+
+        self._js_pub = self.create_publisher(JointState, JOINT_STATES, SAMPLE_QOS)
+        self._ft_pub = self.create_publisher(JointState, CABLE_TENSION, SAMPLE_QOS)
+        self._diag_pub = self.create_publisher(DiagnosticArray, DIAGNOSTICS, DIAGNOSTICS_QOS)
+        self._js_msg = JointState()
+        self._ft_msg = JointState()
+
+        self.backend: Backend
+        if backend == "sim":
+            from tentacle_driver.backends.sim import SimBackend
+
+            self.backend = SimBackend(self)
+        elif backend == "serial":
+            from tentacle_driver.backends.serial_port import SerialBackend
+
+            self.backend = SerialBackend(
+                str(port), int(baud), now_ns=self._now_ns, reconnect_period=float(reconnect),
+                log=lambda m: self.get_logger().info(m))
+            # no link until the first frame arrives: zero output until then
+            self.core.set_link(False, f"waiting for {port}")
+        else:
+            raise ContractError(f"backend: {backend!r}; expected 'sim' or 'serial'")
+
+        self.create_subscription(JointState, MOTOR_TORQUE_CMD, self._on_command, SAMPLE_QOS)
+        self.create_service(SetBool, "~/enable", self._on_enable)
+        self.create_service(Trigger, "~/tare", self._on_tare)
+        self.create_timer(float(diag_period), self._publish_diagnostics, clock=self._wall)
+        self._tare_logged = 0
+        self.backend.open(self._on_sample, self._on_link)
+        self.get_logger().info(
+            f"{backend} backend, joints {list(self.joints)}, "
+            f"{'enabled' if self.core.enabled else 'disabled (call ~/enable)'}, command_timeout "
+            f"{config.command_timeout} s, torque_limit {self.core.gate.torque_limit.tolist()} N m, "
+            f"max_angle {max_angle_deg} deg, max_tension {max_tension} N, "
+            f"tare_on_start {config.tare_on_start} ({config.tare_samples} samples)")
+
+    # --- clocks ------------------------------------------------------------------------------
+    def _now_ns(self) -> int:
+        return int(self.get_clock().now().nanoseconds)
+
+    def _wall_ns(self) -> int:
+        return time.monotonic_ns()
+
+    # --- hot path ----------------------------------------------------------------------------
+    def _on_sample(self, raw: RawSample) -> None:
+        with self._lock:
+            r = self.core.on_sample(raw, self._now_ns(), self._wall_ns())
+            if r.answer is not None:
+                self.backend.write(r.answer)
+            js = arrays_to_joint_state(self.joints, r.stamp_ns, position=r.angle,
+                                       velocity=r.rate, msg=self._js_msg)
+            ft = arrays_to_joint_state(self.joints, r.stamp_ns, effort=r.tension,
+                                       msg=self._ft_msg)
+            self._js_pub.publish(js)
+            self._ft_pub.publish(ft)
+            tare_done = self.core.tare_count != self._tare_logged
+            self._tare_logged = self.core.tare_count
+        if r.fault is not None:
+            self.get_logger().error(f"disabled and latched: {r.fault}; zero current until "
+                                    "~/enable is called")
+            self._publish_diagnostics()
+        if tare_done:
+            offs = ", ".join(f"{j} {v:.1f}" for j, v in zip(self.joints, self.core.tare_offsets,
+                                                            strict=True))
+            self.get_logger().info(f"start-up tare done: offsets [counts] {offs}")
+
+    def _on_command(self, msg: JointState) -> None:
+        stamp = time_to_ns(msg.header.stamp)
+        with self._lock:
+            cmd, reason = self.core.on_command(
+                list(msg.name), list(msg.effort), stamp, self._now_ns(), self._wall_ns())
+            self.backend.write(cmd)
+        if reason is not None:
+            wall = self._wall_ns()
+            if self._reject_log.ready(wall):
+                n = self._reject_log.take_suppressed()
+                more = f" ({n} more rejected in the last second)" if n else ""
+                self.get_logger().warning(f"rejected, zero current: {reason}{more}")
+
+    def _on_link(self, up: bool, reason: str) -> None:
+        with self._lock:
+            self.core.set_link(up, reason)
+        if not up:
+            self.get_logger().error(f"link down, zero current: {reason}")
+        self._publish_diagnostics()
+
+    # --- services ----------------------------------------------------------------------------
+    def _on_enable(self, req: SetBool.Request, resp: SetBool.Response) -> SetBool.Response:
+        with self._lock:
+            resp.success, resp.message = self.core.set_enabled(bool(req.data))
+            if not req.data:
+                stamp = self.core.last_sample.stamp_ns if self.core.last_sample else 0
+                self.backend.write(RawCommand(stamp, self.core.last_currents * 0.0, False))
+        log = self.get_logger().info if resp.success else self.get_logger().warning
+        log(f"~/enable {bool(req.data)}: {resp.message}")
+        self._publish_diagnostics()
+        return resp
+
+    def _on_tare(self, _req: Trigger.Request, resp: Trigger.Response) -> Trigger.Response:
+        with self._lock:
+            resp.success, resp.message = self.core.tare()
+        log = self.get_logger().info if resp.success else self.get_logger().warning
+        log(f"~/tare: {resp.message}")
+        return resp
+
+    # --- diagnostics -------------------------------------------------------------------------
+    def _publish_diagnostics(self) -> None:
+        with self._lock:
+            level, message, values = self.core.report(self._wall_ns())
+            health = self.backend.health()
+        values["backend"] = self.backend.name
+        values["backend_link_up"] = str(health.link_up)
+        for k, v in health.counters.items():
+            values[k] = str(v)
+        if health.message and level == 0:
+            message += f"; backend: {health.message}"
+        status = DiagnosticStatus(
+            level=bytes([level]),
+            name=self.get_fully_qualified_name(),
+            message=message,
+            hardware_id=health.hardware_id,
+            values=[KeyValue(key=k, value=v) for k, v in values.items()],
+        )
+        arr = DiagnosticArray(status=[status])
+        arr.header.stamp = self.get_clock().now().to_msg()
+        self._diag_pub.publish(arr)
+
+    def close(self) -> None:
+        """Zero current on the way out."""
+        with self._lock:
+            self.core.set_enabled(False)
+        self.backend.close()
+
+
+def main(args: list[str] | None = None) -> None:
+    sys.exit(run_node(DriverNode, args))
+
+
+if __name__ == "__main__":
+    main()

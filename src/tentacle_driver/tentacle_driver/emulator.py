@@ -1,0 +1,470 @@
+"""A device emulator: a real pseudo-terminal that speaks the serial protocol (ROS-free).
+
+The "device" is :class:`tentacle_sim.hardware.SimulatedHardware` (the rod, motors, encoders and
+load cells of tentacle_sim) stepped in real time at the sample rate by a thread. Each tick it
+reads the command frames the host wrote, applies the latest valid one (zero current when its
+enable flag is clear, or when no valid command came for ``device_timeout`` -- the firmware's own
+watchdog), clips currents to the amplifier limit, steps the model one sample and writes a sensor
+frame. When it falls behind it catches up in device time (a burst of frames) and counts overruns.
+
+Test hooks (methods, and commands on the ``--control`` UNIX socket): inject garbage bytes, bad
+CRCs, truncated frames, device status bits, and unplug/replug -- the pty is closed (the host sees
+EIO, the ``--link`` symlink disappears) and a new one opened (the symlink points to it again).
+
+Command line: ``tentacle_serial_emulator --link /tmp/tentacle_tty [--control /tmp/emu.sock]``;
+it prints the pty path, then runs until SIGINT/SIGTERM.
+"""
+from __future__ import annotations
+
+import argparse
+import contextlib
+import json
+import os
+import signal
+import socket
+import sys
+import threading
+import time
+import tty
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from tentacle_driver.protocol import (
+    TYPE_COMMAND,
+    CommandFrame,
+    SensorFrame,
+    Status,
+    StreamDecoder,
+    encode_sensor,
+)
+from tentacle_msgs_py.errors import ContractError
+from tentacle_msgs_py.robot import RobotDescription, load_robot
+
+_I32 = 1 << 32
+
+
+def _to_i32(v: int) -> int:
+    return (int(v) + (_I32 >> 1)) % _I32 - (_I32 >> 1)
+
+
+class DeviceEmulator:
+    """The emulated I/O board (see the module docstring)."""
+
+    def __init__(
+        self,
+        robot: RobotDescription | None = None,
+        *,
+        link: str | os.PathLike[str] | None = None,
+        rate: float | None = None,
+        seed: int = 0,
+        noise: bool = True,
+        device_timeout: float = 0.05,
+        max_catchup: int = 100,
+        hardware: Any = None,
+    ) -> None:
+        self.robot = robot or load_robot()
+        self.rate = float(rate or self.robot.sample_rate)
+        if not self.rate > 0:
+            raise ContractError(f"rate: {self.rate} Hz must be > 0")
+        self.link = Path(link) if link is not None else None
+        self.device_timeout_us = int(device_timeout * 1e6)
+        self.max_catchup = int(max_catchup)
+        if hardware is None:
+            from tentacle_sim.hardware import SimulatedHardware
+
+            hardware = SimulatedHardware(self.robot, seed=seed, noise=noise)
+        self.hw = hardware
+        self.current_limit = np.array([a.current_limit for a in self.robot.actuators])
+        self._lock = threading.Lock()
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+        self._master: int | None = None
+        self._slave: int | None = None
+        self.pty_path = ""
+        self._decoder = StreamDecoder(accept=(TYPE_COMMAND,))
+        self._seq = 0
+        self._current = np.zeros(4)
+        self._enable = False
+        self._last_cmd_us: int | None = None
+        self._boot_us: int | None = None
+        self._cmd_error = False
+        # injections
+        self._garbage: list[bytes] = []
+        self._bad_crc = 0
+        self._truncate: list[int] = []
+        self._status_bits = 0
+        self._status_frames = 0
+        self._replug_at: float | None = None
+        self._rng = np.random.default_rng(seed + 7919)
+        # counters
+        self.frames_sent = 0
+        self.frames_dropped = 0  #: frames not written (unplugged, or the pty buffer full)
+        self.commands_received = 0
+        self.commands_applied = 0
+        self.overruns = 0
+        self.unplugs = 0
+        self.injected = {"garbage": 0, "bad_crc": 0, "truncated": 0}
+        self.last_command: CommandFrame | None = None
+        self.applied_current = np.zeros(4)
+
+    # --- pty ---------------------------------------------------------------------------------
+    def _plug(self) -> None:
+        master, slave = os.openpty()
+        tty.setraw(slave)
+        os.set_blocking(master, False)
+        self._master, self._slave = master, slave
+        self.pty_path = os.ttyname(slave)
+        self._decoder.reset()
+        if self.link is not None:
+            tmp = self.link.with_name(self.link.name + ".tmp")
+            with contextlib.suppress(FileNotFoundError):
+                tmp.unlink()
+            os.symlink(self.pty_path, tmp)
+            os.replace(tmp, self.link)
+
+    def _unplug(self) -> None:
+        if self.link is not None:
+            with contextlib.suppress(FileNotFoundError):
+                self.link.unlink()
+        for fd in (self._master, self._slave):
+            if fd is not None:
+                with contextlib.suppress(OSError):
+                    os.close(fd)
+        self._master = self._slave = None
+
+    @property
+    def plugged(self) -> bool:
+        return self._master is not None
+
+    # --- lifecycle ---------------------------------------------------------------------------
+    def start(self) -> str:
+        """Open the pty, start the device thread; returns the pty path."""
+        self._plug()
+        self._stop.clear()
+        self._thread = threading.Thread(target=self._run, name="device-emulator", daemon=True)
+        self._thread.start()
+        return self.pty_path
+
+    def stop(self) -> None:
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(timeout=2.0)
+            self._thread = None
+        with self._lock:
+            self._unplug()
+
+    def __enter__(self) -> DeviceEmulator:
+        self.start()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.stop()
+
+    # --- test hooks (thread-safe) ------------------------------------------------------------
+    def inject_garbage(self, n: int) -> None:
+        """Write ``n`` random bytes before the next frame."""
+        with self._lock:
+            self._garbage.append(self._rng.integers(0, 256, int(n), dtype=np.uint8).tobytes())
+
+    def inject_bad_crc(self, count: int = 1) -> None:
+        """Corrupt the CRC of the next ``count`` frames."""
+        with self._lock:
+            self._bad_crc += int(count)
+
+    def inject_truncated(self, count: int = 1, keep: int = 20) -> None:
+        """Send only the first ``keep`` bytes (4 < keep < 52) of the next ``count`` frames."""
+        if not 4 < keep < 52:
+            raise ContractError(f"keep: {keep} bytes; a truncated frame keeps 5..51 bytes")
+        with self._lock:
+            self._truncate.extend([int(keep)] * int(count))
+
+    def inject_status(self, bits: int, frames: int) -> None:
+        """OR ``bits`` into the status of the next ``frames`` frames (device faults etc.)."""
+        with self._lock:
+            self._status_bits, self._status_frames = int(bits), int(frames)
+
+    def unplug(self, duration: float | None = None) -> None:
+        """Close the pty (the device vanishes); reopen a new one after ``duration`` s if given."""
+        with self._lock:
+            if self.plugged:
+                self._unplug()
+                self.unplugs += 1
+            self._replug_at = None if duration is None else time.monotonic() + duration
+
+    def replug(self) -> str:
+        """Open a new pty (and point the link at it); returns its path."""
+        with self._lock:
+            if not self.plugged:
+                self._plug()
+            self._replug_at = None
+            return self.pty_path
+
+    def stats(self) -> dict[str, Any]:
+        with self._lock:
+            last = self.last_command
+            return {
+                "pty": self.pty_path if self.plugged else "",
+                "plugged": self.plugged,
+                "seq": self._seq,
+                "frames_sent": self.frames_sent,
+                "frames_dropped": self.frames_dropped,
+                "commands_received": self.commands_received,
+                "commands_applied": self.commands_applied,
+                "command_decoder": self._decoder.stats.as_dict(),
+                "overruns": self.overruns,
+                "unplugs": self.unplugs,
+                "injected": dict(self.injected),
+                "enable": self._enable,
+                "applied_current": self.applied_current.tolist(),
+                "last_command": None if last is None else {
+                    "seq": last.seq, "ack_seq": last.ack_seq,
+                    "currents": list(last.currents), "enable": last.enable,
+                },
+                "truth_angle": np.asarray(self.hw.truth.angle).tolist()
+                if getattr(self.hw, "truth", None) is not None else None,
+            }
+
+    # --- the device loop ---------------------------------------------------------------------
+    def _run(self) -> None:
+        period_ns = int(round(1e9 / self.rate))
+        next_ns = time.monotonic_ns()
+        while not self._stop.is_set():
+            now = time.monotonic_ns()
+            if now < next_ns:
+                time.sleep((next_ns - now) * 1e-9)
+                continue
+            due = (now - next_ns) // period_ns + 1
+            if due > self.max_catchup:
+                self.overruns += int(due - 1)
+                next_ns = now
+                due = 1
+            elif due > 1:
+                self.overruns += int(due - 1)
+            for _ in range(int(due)):
+                with self._lock:
+                    self._tick()
+                next_ns += period_ns
+            if self._replug_at is not None and time.monotonic() >= self._replug_at:
+                self.replug()
+
+    def _read_commands(self, t_us: int) -> None:
+        if self._master is None:
+            return
+        while True:
+            try:
+                data = os.read(self._master, 4096)
+            except BlockingIOError:
+                return
+            except OSError:  # no reader on the slave side: nothing to read
+                return
+            if not data:
+                return
+            crc_before = self._decoder.stats.crc_errors + self._decoder.stats.truncated
+            for frame in self._decoder.feed(data):
+                if not isinstance(frame, CommandFrame):
+                    continue
+                self.commands_received += 1
+                cur = np.array(frame.currents, dtype=np.float64)
+                if not np.all(np.isfinite(cur)):
+                    self._cmd_error = True
+                    continue
+                self.last_command = frame
+                self._current = cur
+                self._enable = frame.enable
+                self._last_cmd_us = t_us
+                self.commands_applied += 1
+            if self._decoder.stats.crc_errors + self._decoder.stats.truncated != crc_before:
+                self._cmd_error = True
+
+    def _tick(self) -> None:
+        t_us = int(self.hw.time_ns) // 1000
+        if self._boot_us is None:
+            self._boot_us = t_us
+        self._read_commands(t_us)
+        status = 0
+        live = self._last_cmd_us is not None and t_us - self._last_cmd_us <= self.device_timeout_us
+        if not live:
+            status |= Status.DEVICE_WATCHDOG
+        if live and self._enable:
+            status |= Status.ENABLED
+            cur = np.clip(self._current, -self.current_limit, self.current_limit)
+            if np.any(cur != self._current):
+                status |= Status.CURRENT_LIMITED
+        else:
+            cur = np.zeros(4)
+        self.applied_current = cur
+        sample = self.hw.step(cur)
+        if t_us - self._boot_us < 1_000_000:
+            status |= Status.BOOT
+        if self._cmd_error:
+            status |= Status.COMMAND_ERROR
+            self._cmd_error = False
+        if self._status_frames > 0:
+            status |= self._status_bits
+            self._status_frames -= 1
+        frame = SensorFrame(
+            self._seq,
+            int(sample.t_ns) // 1000,
+            tuple(_to_i32(v) for v in sample.encoder_counts),
+            tuple(_to_i32(v) for v in sample.load_cell_counts),
+            int(status),
+        )
+        self._seq = (self._seq + 1) & 0xFFFFFFFF
+        data = encode_sensor(frame)
+        if self._master is None:
+            self.frames_dropped += 1
+            return
+        if self._bad_crc > 0:
+            self._bad_crc -= 1
+            self.injected["bad_crc"] += 1
+            data = data[:-1] + bytes([data[-1] ^ 0xFF])
+        elif self._truncate:
+            keep = self._truncate.pop(0)
+            self.injected["truncated"] += 1
+            data = data[:keep]
+        if self._garbage:
+            g = b"".join(self._garbage)
+            self._garbage.clear()
+            self.injected["garbage"] += len(g)
+            data = g + data
+        try:
+            os.write(self._master, data)
+            self.frames_sent += 1
+        except (BlockingIOError, OSError):
+            self.frames_dropped += 1
+
+
+# --- control socket --------------------------------------------------------------------------
+def handle_control(emu: DeviceEmulator, line: str) -> dict[str, Any]:
+    """One control command -> a JSON-able reply. Commands: ``garbage N``, ``badcrc [N]``,
+    ``truncate [N [KEEP]]``, ``status BITS FRAMES``, ``unplug [SECONDS]``, ``replug``, ``stats``."""
+    parts = line.split()
+    if not parts:
+        return {"ok": False, "error": "empty command"}
+    cmd, args = parts[0], parts[1:]
+    try:
+        if cmd == "garbage":
+            emu.inject_garbage(int(args[0]) if args else 64)
+        elif cmd == "badcrc":
+            emu.inject_bad_crc(int(args[0]) if args else 1)
+        elif cmd == "truncate":
+            emu.inject_truncated(int(args[0]) if args else 1, int(args[1]) if len(args) > 1 else 20)
+        elif cmd == "status":
+            emu.inject_status(int(args[0], 0), int(args[1]) if len(args) > 1 else 1)
+        elif cmd == "unplug":
+            emu.unplug(float(args[0]) if args else None)
+        elif cmd == "replug":
+            emu.replug()
+        elif cmd != "stats":
+            return {"ok": False, "error": f"unknown command {cmd!r}"}
+    except (ValueError, IndexError) as exc:
+        return {"ok": False, "error": f"{line!r}: {exc}"}
+    return {"ok": True, "stats": emu.stats()}
+
+
+def serve_control(emu: DeviceEmulator, path: str, stop: threading.Event) -> threading.Thread:
+    """Serve :func:`handle_control` on a UNIX stream socket, one JSON line per command line."""
+    with contextlib.suppress(FileNotFoundError):
+        os.unlink(path)
+    srv = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
+    srv.bind(path)
+    srv.listen(4)
+    srv.settimeout(0.2)
+
+    def client(conn: socket.socket) -> None:
+        with conn, conn.makefile("rw") as f:
+            for line in f:
+                f.write(json.dumps(handle_control(emu, line.strip())) + "\n")
+                f.flush()
+
+    def loop() -> None:
+        try:
+            while not stop.is_set():
+                try:
+                    conn, _ = srv.accept()
+                except TimeoutError:
+                    continue
+                conn.settimeout(None)
+                threading.Thread(target=client, args=(conn,), daemon=True).start()
+        finally:
+            srv.close()
+            with contextlib.suppress(FileNotFoundError):
+                os.unlink(path)
+
+    t = threading.Thread(target=loop, name="emulator-control", daemon=True)
+    t.start()
+    return t
+
+
+class ControlClient:
+    """Talk to a running emulator's control socket (tests, scripts)."""
+
+    def __init__(self, path: str | os.PathLike[str], timeout: float = 5.0) -> None:
+        self._sock = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
+        self._sock.settimeout(timeout)
+        self._sock.connect(str(path))
+        self._file = self._sock.makefile("rw")
+
+    def __call__(self, line: str) -> dict[str, Any]:
+        self._file.write(line + "\n")
+        self._file.flush()
+        reply: dict[str, Any] = json.loads(self._file.readline())
+        if not reply.get("ok"):
+            raise ContractError(f"emulator: {reply.get('error')}")
+        return reply["stats"]  # type: ignore[no-any-return]
+
+    def close(self) -> None:
+        self._file.close()
+        self._sock.close()
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    p = argparse.ArgumentParser(
+        prog="tentacle_serial_emulator",
+        description="A pty that speaks the tentacle serial protocol, backed by tentacle_sim.",
+    )
+    p.add_argument("--link", help="create this symlink to the pty (recreated on replug)")
+    p.add_argument("--control", help="UNIX socket for test hooks (garbage, badcrc, truncate, "
+                   "status, unplug, replug, stats)")
+    p.add_argument("--robot-file", default="", help="robot description YAML (default robot.yaml)")
+    p.add_argument("--rate", type=float, default=None, help="sample rate [Hz] (default: robot's)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--no-noise", action="store_true", help="no load-cell noise")
+    p.add_argument("--device-timeout", type=float, default=0.05,
+                   help="device watchdog: zero current without a command for this long [s]")
+    p.add_argument("--duration", type=float, default=None, help="stop after this many seconds")
+    a = p.parse_args(argv)
+    try:
+        robot = load_robot(a.robot_file or None)
+        emu = DeviceEmulator(robot, link=a.link, rate=a.rate, seed=a.seed, noise=not a.no_noise,
+                             device_timeout=a.device_timeout)
+    except ContractError as exc:
+        print(f"tentacle_serial_emulator: {exc}", file=sys.stderr)
+        return 2
+    stop = threading.Event()
+    signal.signal(signal.SIGINT, lambda *_: stop.set())
+    signal.signal(signal.SIGTERM, lambda *_: stop.set())
+    path = emu.start()
+    print(f"pty {path}" + (f" link {a.link}" if a.link else ""), flush=True)
+    ctl = serve_control(emu, a.control, stop) if a.control else None
+    t_end = None if a.duration is None else time.monotonic() + a.duration
+    try:
+        while not stop.wait(0.5):
+            if t_end is not None and time.monotonic() >= t_end:
+                break
+    finally:
+        stop.set()
+        emu.stop()
+        if ctl is not None:
+            ctl.join(timeout=1.0)
+        s = emu.stats()
+        print(f"frames sent {s['frames_sent']}, dropped {s['frames_dropped']}, commands "
+              f"{s['commands_received']}, overruns {s['overruns']}", flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,191 @@
+"""Fail-safe logic of the driver (ROS-free): command validation, torque limits, watchdog, limits.
+
+Times are integer nanoseconds on the node clock (simulated time under ``use_sim_time``).
+
+* :class:`CommandGate` validates each ``motor_torque_cmd`` as a whole (NaN/inf, effort length
+  different from the names, unknown or duplicate joint, no joint at all -> rejected, counted, and
+  every held command dropped, so that sample gets zero torque), saturates each torque to its
+  joint's limit (counted), and holds each joint's latest valid torque until its own watchdog
+  expires (``command_timeout`` without a valid command naming it -> zero, one trip counted per
+  expiry; a valid command naming it again recovers). A joint never commanded stays at zero.
+* :class:`LimitMonitor` checks each sample: ``|y'| > max_angle`` or ``|F| >= max_tension``
+  (a saturated load cell reads its range, so reaching the limit counts) returns the reason;
+  the driver then disables and latches until ``~/enable`` is called.
+"""
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from tentacle_msgs_py.errors import ContractError
+from tentacle_msgs_py.validate import check_positive
+
+F64 = NDArray[np.float64]
+
+
+class CommandRejected(ContractError):
+    """A command that was refused whole; the message names the bad value."""
+
+
+@dataclass
+class GateStats:
+    """Counters of a :class:`CommandGate`."""
+
+    accepted: int = 0
+    rejected: int = 0
+    saturations: int = 0  #: torque values clipped to their limit
+    watchdog_trips: int = 0  #: held commands that expired
+    saturations_per_joint: dict[str, int] = field(default_factory=dict)
+    last_rejection: str = ""
+
+
+class CommandGate:
+    """Validation, saturation and the per-joint watchdog of torque commands."""
+
+    def __init__(
+        self,
+        joints: Sequence[str],
+        torque_limit: ArrayLike,
+        command_timeout: float,
+    ) -> None:
+        self.joints = tuple(joints)
+        self._index = {j: i for i, j in enumerate(self.joints)}
+        lim = np.asarray(torque_limit, dtype=np.float64).ravel()
+        if lim.size == 1:
+            lim = np.full(len(self.joints), float(lim[0]))
+        if lim.size != len(self.joints):
+            raise ContractError(
+                f"torque_limit: {lim.size} values {lim.tolist()}, expected 1 or "
+                f"{len(self.joints)} (one per joint of {list(self.joints)})"
+            )
+        for j, v in zip(self.joints, lim, strict=True):
+            if not math.isfinite(v) or v < 0.0:
+                raise ContractError(f"torque_limit for {j}: {v} N m must be finite and >= 0")
+        self.torque_limit: F64 = lim
+        self.timeout_ns = int(round(check_positive(command_timeout, what="command_timeout") * 1e9))
+        self.stats = GateStats(saturations_per_joint={j: 0 for j in self.joints})
+        n = len(self.joints)
+        self._torque = np.zeros(n)
+        self._last_ns = np.zeros(n, dtype=np.int64)
+        self._held = np.zeros(n, dtype=bool)
+
+    # ------------------------------------------------------------------------------------------
+    def validate(self, names: Sequence[str], efforts: Sequence[float]) -> tuple[list[int], F64]:
+        """Check a command; returns (joint indices, torques). Raises :class:`CommandRejected`."""
+        names = list(names)
+        if not names:
+            raise CommandRejected("motor_torque_cmd: no joint named (empty name list)")
+        if len(efforts) != len(names):
+            raise CommandRejected(
+                f"motor_torque_cmd: effort has {len(efforts)} values {list(efforts)}, "
+                f"expected {len(names)} (one per name {names})"
+            )
+        idx: list[int] = []
+        for n in names:
+            if n not in self._index:
+                raise CommandRejected(
+                    f"motor_torque_cmd: unknown joint {n!r} (this driver drives "
+                    f"{', '.join(self.joints)})"
+                )
+            i = self._index[n]
+            if i in idx:
+                raise CommandRejected(f"motor_torque_cmd: joint {n!r} named twice in {names}")
+            idx.append(i)
+        tau = np.asarray(efforts, dtype=np.float64)
+        if not np.all(np.isfinite(tau)):
+            bad = {n: float(v) for n, v in zip(names, tau, strict=True) if not math.isfinite(v)}
+            raise CommandRejected(f"motor_torque_cmd: non-finite torque {bad}")
+        return idx, tau
+
+    def submit(self, names: Sequence[str], efforts: Sequence[float], now_ns: int) -> None:
+        """Take a command at ``now_ns``. A rejected one drops every held torque and re-raises."""
+        try:
+            idx, tau = self.validate(names, efforts)
+        except CommandRejected as exc:
+            self.stats.rejected += 1
+            self.stats.last_rejection = str(exc)
+            self.drop()
+            raise
+        lim = self.torque_limit[idx]
+        clipped = np.clip(tau, -lim, lim)
+        sat = clipped != tau
+        if sat.any():
+            self.stats.saturations += int(np.count_nonzero(sat))
+            for k in np.flatnonzero(sat):
+                j = self.joints[idx[k]]
+                self.stats.saturations_per_joint[j] += 1
+        self._torque[idx] = clipped
+        self._last_ns[idx] = now_ns
+        self._held[idx] = True
+        self.stats.accepted += 1
+
+    def drop(self) -> None:
+        """Forget every held torque (rejection, disable, link loss): all joints at zero."""
+        self._held[:] = False
+        self._torque[:] = 0.0
+
+    def expire(self, now_ns: int) -> list[str]:
+        """Apply the watchdog at ``now_ns``; returns the joints that expired just now."""
+        stale = self._held & ((now_ns - self._last_ns) > self.timeout_ns)
+        if not stale.any():
+            return []
+        self._held[stale] = False
+        self._torque[stale] = 0.0
+        self.stats.watchdog_trips += int(np.count_nonzero(stale))
+        return [self.joints[i] for i in np.flatnonzero(stale)]
+
+    def output(self, now_ns: int) -> F64:
+        """Torque per joint [N m] at ``now_ns``, after the watchdog (a copy)."""
+        self.expire(now_ns)
+        return self._torque.copy()
+
+    @property
+    def held(self) -> NDArray[np.bool_]:
+        """Which joints hold a live (not expired) command."""
+        return self._held.copy()
+
+    @property
+    def any_held(self) -> bool:
+        return bool(self._held.any())
+
+
+class LimitMonitor:
+    """Backbone-angle and tension limits; :meth:`check` returns the reason of a violation."""
+
+    def __init__(self, joints: Sequence[str], max_angle: float, max_tension: ArrayLike) -> None:
+        self.joints = tuple(joints)
+        self.max_angle = check_positive(max_angle, what="max_angle [rad]")
+        mt = np.asarray(max_tension, dtype=np.float64).ravel()
+        if mt.size == 1:
+            mt = np.full(len(self.joints), float(mt[0]))
+        if mt.size != len(self.joints) or not np.all(np.isfinite(mt)) or np.any(mt <= 0):
+            raise ContractError(
+                f"max_tension: {mt.tolist()} N; expected one positive value or one per joint"
+            )
+        self.max_tension: F64 = mt
+
+    def check(self, angle: F64, tension: F64) -> str | None:
+        """None when within limits, else the reason (first violation, naming joint and value)."""
+        over = np.abs(angle) > self.max_angle
+        if over.any():
+            i = int(np.flatnonzero(over)[0])
+            return (
+                f"angle limit: {self.joints[i]} at {math.degrees(angle[i]):.2f} deg, limit "
+                f"{math.degrees(self.max_angle):.2f} deg"
+            )
+        over = np.abs(tension) >= self.max_tension
+        if over.any():
+            i = int(np.flatnonzero(over)[0])
+            return (
+                f"tension limit: {self.joints[i]} at {tension[i]:.2f} N, limit "
+                f"{self.max_tension[i]:.2f} N"
+            )
+        bad = ~np.isfinite(angle) | ~np.isfinite(tension)
+        if bad.any():
+            i = int(np.flatnonzero(bad)[0])
+            return f"sensor fault: {self.joints[i]} reads angle {angle[i]}, tension {tension[i]}"
+        return None

@@ -20,6 +20,7 @@ setup(
     license="Apache-2.0",
     entry_points={
         "console_scripts": [
+            "rod_sim = tentacle_sim.rod_sim_node:main",
         ],
     },
 )

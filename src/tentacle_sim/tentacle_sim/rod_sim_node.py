@@ -1,0 +1,422 @@
+"""The ``rod_sim`` node: the simulated robot's raw hardware on ROS topics.
+
+Publishes (relative names, namespace /tentacle by default):
+
+* ``sim/sensors_raw`` (sensor_msgs/JointState, every sample): ``position`` = encoder counts,
+  ``effort`` = load-cell ADC counts (offset included), ``header.stamp`` = sample time;
+* ``sim/ground_truth`` (sensor_msgs/JointState, every sample, the four joints): ``position`` =
+  backbone angle y'(s) [rad], ``velocity`` [rad/s], ``effort`` = differential tension F [N];
+* ``sim/backbone`` (visualization_msgs/Marker LINE_STRIP, ~30 Hz);
+* ``/diagnostics`` (~1 Hz) and, in lockstep mode, ``/clock``.
+
+Subscribes ``sim/current_cmd`` (sensor_msgs/JointState, ``effort`` = amplifier current [A] per
+named joint, stamp = the sample it answers). The latest valid command is held (ZOH); bad ones
+(NaN/inf, wrong length, unknown or duplicate joint) are ignored, counted and logged at most once
+per second.
+
+Clock modes: ``realtime`` steps on the wall clock in a dedicated thread (a late tick catches up in
+simulated time, sample stamps stay on the exact grid, overruns are counted); ``lockstep`` publishes
+/clock and sample k, and advances only once the command answering sample k (stamp equal to sample
+k's) has arrived, or after ``lockstep_timeout`` wall seconds with the held command (warned and
+counted).
+"""
+from __future__ import annotations
+
+import math
+import sys
+import threading
+import time
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+from builtin_interfaces.msg import Time
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import Point
+from rcl_interfaces.msg import ParameterDescriptor, ParameterType
+from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
+from rosgraph_msgs.msg import Clock as ClockMsg
+from sensor_msgs.msg import JointState
+from visualization_msgs.msg import Marker
+
+from tentacle_msgs_py.convert import joint_state_to_arrays, time_to_ns
+from tentacle_msgs_py.errors import ContractError
+from tentacle_msgs_py.names import (
+    CLOCK,
+    DEFAULT_NAMESPACE,
+    DIAGNOSTICS,
+    JOINTS,
+    SIM_BACKBONE,
+    SIM_CURRENT_CMD,
+    SIM_GROUND_TRUTH,
+    SIM_SENSORS_RAW,
+)
+from tentacle_msgs_py.qos import (
+    CLOCK_QOS,
+    DIAGNOSTICS_QOS,
+    SAMPLE_QOS,
+    STATE_QOS,
+    VISUALIZATION_QOS,
+)
+from tentacle_msgs_py.ros_params import (
+    declare_joints,
+    declare_robot_description,
+    float_descriptor,
+    int_descriptor,
+)
+from tentacle_msgs_py.runtime import run_node
+from tentacle_sim.hardware import DEFAULT_LOAD_CELL_OFFSETS, SimulatedHardware
+from tentacle_sim.rod import DEFAULT_N_ELEMENTS
+
+CLOCK_MODES = ("realtime", "lockstep")
+#: In realtime mode, at most this many late samples are published in one catch-up burst; older
+#: ones are still simulated (time stays exact) but not published, and counted as skipped.
+MAX_BURST = 20
+
+
+class CommandInbox:
+    """The held current command (ZOH) and the bookkeeping of bad commands (ROS-free)."""
+
+    def __init__(self, joints: Sequence[str]) -> None:
+        self.joints = tuple(joints)
+        self._idx = np.array([JOINTS.index(j) for j in self.joints])
+        self.held = np.zeros(len(JOINTS))  #: current [A] per joint, JOINTS order
+        self.accepted = 0
+        self.rejected = 0
+        self.last_error = ""
+        self.last_stamp_ns: int | None = None
+        self._lock = threading.Lock()
+
+    def offer(self, msg: Any) -> int | None:
+        """Take a JointState command; return its stamp [ns], or None (and count it) if bad."""
+        try:
+            arrays, present = joint_state_to_arrays(
+                msg, self.joints, ("effort",), what="sim/current_cmd"
+            )
+        except ContractError as exc:
+            self.rejected += 1
+            self.last_error = str(exc)
+            return None
+        eff = arrays["effort"]
+        stamp = time_to_ns(msg.header.stamp)
+        with self._lock:
+            for k in np.flatnonzero(present):
+                self.held[self._idx[k]] = eff[k]
+            self.last_stamp_ns = stamp
+        self.accepted += 1
+        return stamp
+
+    def current(self) -> np.ndarray:
+        """A copy of the held command [A], JOINTS order."""
+        with self._lock:
+            return self.held.copy()
+
+
+class RodSimNode(Node):
+    """Thin ROS wrapper around :class:`~tentacle_sim.hardware.SimulatedHardware`."""
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__("rod_sim", namespace=DEFAULT_NAMESPACE, **kwargs)
+        self.robot = declare_robot_description(self)
+        self.joints = declare_joints(self)
+        p = self._declare_sim_parameters()
+        self.mode: str = p["clock_mode"]
+        self.hw = SimulatedHardware(
+            self.robot,
+            seed=p["seed"],
+            noise=p["noise"],
+            load_cell_offsets=p["load_cell_offsets"],
+            initial_angles=np.radians(p["initial_angles_deg"]),
+            n_elements=p["n_elements"],
+        )
+        self.lockstep_timeout: float = p["lockstep_timeout"]
+        self.peer_wait: float = p["lockstep_peer_wait"]
+        self.period_ns = self.hw.sample_period_ns
+        self.inbox = CommandInbox(self.joints)
+        self._jidx = [JOINTS.index(j) for j in self.joints]
+        self._backbone_every = max(1, int(round(self.robot.sample_rate / p["backbone_rate"])))
+        self._backbone_points: int = p["backbone_points"]
+        self._frame_id: str = p["frame_id"]
+        self._diag_every = max(1, int(round(self.robot.sample_rate)))
+        # counters (read by /diagnostics)
+        self.samples_published = 0
+        self.overruns = 0  #: realtime loop wake-ups more than one period late
+        self.late_samples = 0  #: samples published more than one period after their time
+        self.skipped_samples = 0  #: simulated but not published (catch-up beyond MAX_BURST)
+        self.lockstep_timeouts = 0
+        self._last_bad_log = -math.inf
+        self._last_timeout_log = -math.inf
+        self._reported_rejected = 0
+
+        self.pub_raw = self.create_publisher(JointState, SIM_SENSORS_RAW, SAMPLE_QOS)
+        self.pub_truth = self.create_publisher(JointState, SIM_GROUND_TRUTH, STATE_QOS)
+        self.pub_backbone = self.create_publisher(Marker, SIM_BACKBONE, VISUALIZATION_QOS)
+        self.pub_diag = self.create_publisher(DiagnosticArray, DIAGNOSTICS, DIAGNOSTICS_QOS)
+        self.pub_clock = (
+            self.create_publisher(ClockMsg, CLOCK, CLOCK_QOS) if self.mode == "lockstep" else None
+        )
+        self.create_subscription(JointState, SIM_CURRENT_CMD, self._on_command, SAMPLE_QOS)
+        self._raw_msg = JointState()
+        self._raw_msg.name = list(self.joints)
+        self._truth_msg = JointState()
+        self._truth_msg.name = list(JOINTS)
+        self._steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+
+        if self.mode == "realtime":
+            self._t0_ros_ns = self.get_clock().now().nanoseconds
+            self._thread = threading.Thread(target=self._realtime_loop, name="rod_sim_rt",
+                                            daemon=True)
+            self._thread.start()
+        else:
+            self._t0_ros_ns = 0
+            self._waiting_since = time.monotonic()
+            self._started = False
+            self._start_deadline = time.monotonic() + self.peer_wait
+            self._peer_seen_at: float | None = None
+            tick = min(0.02, self.lockstep_timeout / 5)
+            self.create_timer(tick, self._lockstep_watchdog, clock=self._steady)
+            self.create_timer(1.0, self._publish_diagnostics, clock=self._steady)
+        self.get_logger().info(
+            f"rod_sim: {self.mode} at {self.robot.sample_rate:g} Hz, joints {list(self.joints)}, "
+            f"cabled {list(self.robot.cabled_stations)}, {p['n_elements']} elements, "
+            f"seed {p['seed']}, noise {'on' if p['noise'] else 'off'}"
+        )
+
+    # --- parameters -----------------------------------------------------------------------------
+    def _declare_sim_parameters(self) -> dict[str, Any]:
+        def d(name: str, default: Any, desc: ParameterDescriptor) -> Any:
+            return self.declare_parameter(name, default, desc).value
+
+        str_desc = ParameterDescriptor(
+            description="clock mode: realtime (wall clock) or lockstep (publishes /clock, "
+            "advances on the command answering each sample)",
+            type=ParameterType.PARAMETER_STRING, read_only=True,
+        )
+        p: dict[str, Any] = {
+            "clock_mode": d("clock_mode", "realtime", str_desc),
+            "seed": d("seed", 0, int_descriptor("load-cell noise seed", 0, 2**31 - 1,
+                                                read_only=True)),
+            "noise": d("noise", True, ParameterDescriptor(
+                description="load-cell noise on/off", type=ParameterType.PARAMETER_BOOL,
+                read_only=True)),
+            "n_elements": d("n_elements", DEFAULT_N_ELEMENTS, int_descriptor(
+                "finite elements per bending plane (even)", 2, 200, read_only=True)),
+            "initial_angles_deg": d("initial_angles_deg", [0.0] * 4, ParameterDescriptor(
+                description="static start shape: station angles [deg] of mid_y, mid_z, tip_y, "
+                "tip_z", type=ParameterType.PARAMETER_DOUBLE_ARRAY, read_only=True)),
+            "load_cell_offsets": d("load_cell_offsets", list(DEFAULT_LOAD_CELL_OFFSETS),
+                                   ParameterDescriptor(
+                description="load-cell tare offsets [counts] of mid_y, mid_z, tip_y, tip_z",
+                type=ParameterType.PARAMETER_INTEGER_ARRAY, read_only=True)),
+            "lockstep_timeout": d("lockstep_timeout", 0.5, float_descriptor(
+                "lockstep: wall seconds to wait for the command answering a sample", 1e-3,
+                3600.0, read_only=True)),
+            "lockstep_peer_wait": d("lockstep_peer_wait", 10.0, float_descriptor(
+                "lockstep: wall seconds to wait at start for a reader of sim/sensors_raw and a "
+                "writer of sim/current_cmd before sample 0", 0.0, 3600.0, read_only=True)),
+            "backbone_rate": d("backbone_rate", 30.0, float_descriptor(
+                "sim/backbone rate [Hz of simulated time]", 0.1, 1000.0, read_only=True)),
+            "backbone_points": d("backbone_points", 30, int_descriptor(
+                "points of the backbone LINE_STRIP", 2, 1000, read_only=True)),
+            "frame_id": d("frame_id", "tentacle_base", ParameterDescriptor(
+                description="frame of sim/backbone (x along the straight rod from the clamp)",
+                type=ParameterType.PARAMETER_STRING, read_only=True)),
+        }
+        if p["clock_mode"] not in CLOCK_MODES:
+            raise ContractError(
+                f"parameter 'clock_mode': {p['clock_mode']!r} (expected one of {CLOCK_MODES})"
+            )
+        if len(p["initial_angles_deg"]) != 4:
+            raise ContractError(
+                f"parameter 'initial_angles_deg': {list(p['initial_angles_deg'])} needs 4 values"
+            )
+        if len(p["load_cell_offsets"]) != 4:
+            raise ContractError(
+                f"parameter 'load_cell_offsets': {list(p['load_cell_offsets'])} needs 4 values"
+            )
+        return p
+
+    # --- publishing -------------------------------------------------------------------------------
+    def _stamp(self, k: int) -> Time:
+        ns = self._t0_ros_ns + k * self.period_ns
+        return Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
+
+    def _publish_sample(self) -> None:
+        hw = self.hw
+        k = hw.model.k
+        stamp = self._stamp(k)
+        raw = hw.latest
+        m = self._raw_msg
+        m.header.stamp = stamp
+        m.position = raw.encoder_counts[self._jidx].astype(np.float64).tolist()
+        m.effort = raw.load_cell_counts[self._jidx].astype(np.float64).tolist()
+        if self.pub_clock is not None:
+            self.pub_clock.publish(ClockMsg(clock=stamp))
+        self.pub_raw.publish(m)
+        out = hw.model.output_vector
+        t = self._truth_msg
+        t.header.stamp = stamp
+        t.position = out[0:4].tolist()
+        t.velocity = out[4:8].tolist()
+        t.effort = out[16:20].tolist()
+        self.pub_truth.publish(t)
+        self.samples_published += 1
+        if k % self._backbone_every == 0:
+            self._publish_backbone(stamp)
+
+    def _publish_backbone(self, stamp: Time) -> None:
+        pts = self.hw.model.shape(self._backbone_points)
+        mk = Marker()
+        mk.header.stamp = stamp
+        mk.header.frame_id = self._frame_id
+        mk.ns = "backbone"
+        mk.id = 0
+        mk.type = Marker.LINE_STRIP
+        mk.action = Marker.ADD
+        mk.pose.orientation.w = 1.0
+        mk.scale.x = 0.004
+        mk.color.r, mk.color.g, mk.color.b, mk.color.a = 0.9, 0.5, 0.1, 1.0
+        mk.points = [Point(x=float(x), y=float(y), z=float(z)) for x, y, z in pts]
+        self.pub_backbone.publish(mk)
+
+    def _publish_diagnostics(self) -> None:
+        rejected = self.inbox.rejected
+        new_bad = rejected - self._reported_rejected
+        self._reported_rejected = rejected
+        st = DiagnosticStatus()
+        st.name = "rod_sim"
+        st.hardware_id = "tentacle_sim"
+        warn = new_bad > 0 or (self.mode == "lockstep" and self.lockstep_timeouts > 0)
+        st.level = DiagnosticStatus.WARN if warn else DiagnosticStatus.OK
+        st.message = (
+            f"{self.mode}: " + (f"{new_bad} bad command(s) in the last period; " if new_bad else "")
+            + (f"{self.lockstep_timeouts} lockstep timeout(s); " if self.lockstep_timeouts else "")
+            + f"{self.overruns} overrun(s)"
+        )
+        values = {
+            "clock_mode": self.mode,
+            "sample_rate": f"{self.robot.sample_rate:g}",
+            "sim_time": f"{self.hw.model.t:.6f}",
+            "samples_published": str(self.samples_published),
+            "overruns": str(self.overruns),
+            "late_samples": str(self.late_samples),
+            "skipped_samples": str(self.skipped_samples),
+            "lockstep_timeouts": str(self.lockstep_timeouts),
+            "commands_accepted": str(self.inbox.accepted),
+            "bad_commands": str(rejected),
+            "last_bad_command": self.inbox.last_error,
+            "current_clamped": str(self.hw.saturated_commands),
+        }
+        st.values = [KeyValue(key=k, value=v) for k, v in values.items()]
+        arr = DiagnosticArray()
+        arr.header.stamp = self.get_clock().now().to_msg() if self.mode == "realtime" else (
+            self._stamp(self.hw.model.k))
+        arr.status = [st]
+        self.pub_diag.publish(arr)
+
+    # --- commands -----------------------------------------------------------------------------
+    def _on_command(self, msg: JointState) -> None:
+        stamp = self.inbox.offer(msg)
+        if stamp is None:
+            now = time.monotonic()
+            if now - self._last_bad_log >= 1.0:
+                self._last_bad_log = now
+                self.get_logger().warn(
+                    f"ignored bad sim/current_cmd ({self.inbox.rejected} so far): "
+                    f"{self.inbox.last_error}"
+                )
+            return
+        if self.mode == "lockstep" and self._started and stamp == (
+            self._t0_ros_ns + self.hw.model.k * self.period_ns
+        ):
+            self._lockstep_advance()
+
+    # --- lockstep -----------------------------------------------------------------------------
+    def _lockstep_advance(self) -> None:
+        self.hw.step(self.inbox.current())
+        self._publish_sample()
+        self._waiting_since = time.monotonic()
+
+    def _lockstep_watchdog(self) -> None:
+        now = time.monotonic()
+        if not self._started:
+            peers = (self.count_subscribers(self.pub_raw.topic_name) > 0
+                     and self.count_publishers(self.resolve_topic_name(SIM_CURRENT_CMD)) > 0)
+            if peers and self._peer_seen_at is None:
+                self._peer_seen_at = now
+            # a short settle time after discovery, so sample 0 reaches a matched reader
+            if (self._peer_seen_at is not None and now - self._peer_seen_at > 0.3) or (
+                now > self._start_deadline
+            ):
+                if self._peer_seen_at is None:
+                    self.get_logger().warn(
+                        f"lockstep: no peer on {SIM_SENSORS_RAW}/{SIM_CURRENT_CMD} after "
+                        f"{self.peer_wait:g} s; starting anyway"
+                    )
+                self._started = True
+                self._publish_sample()
+                self._waiting_since = now
+            return
+        if now - self._waiting_since > self.lockstep_timeout:
+            self.lockstep_timeouts += 1
+            if now - self._last_timeout_log >= 1.0:
+                self._last_timeout_log = now
+                self.get_logger().warn(
+                    f"lockstep: no command answered sample {self.hw.model.k} within "
+                    f"{self.lockstep_timeout:g} s; advancing with the held command "
+                    f"({self.lockstep_timeouts} timeout(s) so far)"
+                )
+            self._lockstep_advance()
+
+    # --- realtime -------------------------------------------------------------------------------
+    def _realtime_loop(self) -> None:
+        period = self.period_ns
+        t0 = time.monotonic_ns()
+        try:
+            self._publish_sample()
+            k = 0
+            while not self._stop.is_set():
+                target = t0 + (k + 1) * period
+                now = time.monotonic_ns()
+                if now < target:
+                    time.sleep((target - now) * 1e-9)
+                    continue
+                due = (now - t0) // period  # the newest sample whose time has come
+                behind = int(due - k)
+                if behind > 1:
+                    self.overruns += 1
+                    self.late_samples += behind - 1
+                for i in range(behind):
+                    self.hw.step(self.inbox.current())
+                    k += 1
+                    if behind - i <= MAX_BURST:
+                        self._publish_sample()
+                    else:
+                        self.skipped_samples += 1
+                    if k % self._diag_every == 0:
+                        self._publish_diagnostics()
+        except Exception as exc:  # noqa: BLE001 - a dying loop must say why, then stop the node
+            if not self._stop.is_set():
+                self.get_logger().error(f"realtime loop stopped: {exc!r}")
+            self._stop.set()
+
+    def finished(self) -> bool:
+        """True once the realtime loop has died (run_node then tears the node down)."""
+        return self.mode == "realtime" and self._stop.is_set()
+
+    def close(self) -> None:
+        """Stop the realtime thread before the node is destroyed."""
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(timeout=2.0)
+
+
+def main(args: list[str] | None = None) -> None:
+    sys.exit(run_node(RodSimNode, args))
+
+
+if __name__ == "__main__":
+    main()

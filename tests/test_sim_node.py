@@ -1,0 +1,149 @@
+"""The rod_sim node in its own process (network rule through the launch fixture)."""
+from __future__ import annotations
+
+import json
+import math
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from tentacle_msgs_py.testing import wait_for
+
+NODES = Path(__file__).parent / "nodes"
+pytestmark = pytest.mark.ros
+
+
+def read_jsonl(path: Path) -> list[dict]:
+    if not path.exists():
+        return []
+    out = []
+    for line in path.read_text().splitlines():
+        try:
+            out.append(json.loads(line))
+        except json.JSONDecodeError:  # a half-written last line
+            pass
+    return out
+
+
+def test_realtime_raw_topic_rate_and_units(launch, tmp_path):
+    raw, diag = tmp_path / "raw.jsonl", tmp_path / "diag.jsonl"
+    listener = launch([sys.executable, str(NODES / "sim_listener.py"), str(raw), str(diag)],
+                      name="listener")
+    sim = launch(["rod_sim", "--ros-args", "-p", "seed:=3"], name="rod_sim")
+    assert wait_for(lambda: len(read_jsonl(raw)) > 500, timeout=60), sim.tail()
+    t_start = time.monotonic()
+    n0 = len(read_jsonl(raw))
+    time.sleep(4.0)
+    assert sim.alive(), sim.tail()
+    msgs = read_jsonl(raw)[n0:]
+    elapsed = msgs[-1]["wall"] - msgs[0]["wall"]
+    rate = (len(msgs) - 1) / elapsed
+    assert time.monotonic() - t_start < 30
+    # configured 1 kHz; tolerant bounds on a loaded machine (a listener may drop under load,
+    # the stamps show what the sim produced)
+    assert 900 < rate < 1100, f"{rate:.1f} Hz over {elapsed:.2f} s"
+    stamps = np.array([m["stamp"] for m in msgs])
+    steps = np.diff(stamps)
+    assert np.all(steps % 1_000_000 == 0) and np.all(steps > 0)  # exact 1 ms grid
+    span = (stamps[-1] - stamps[0]) * 1e-9
+    assert abs(span - elapsed) < 0.1 * elapsed  # simulated time keeps up with the wall clock
+    m = msgs[-1]
+    assert m["name"] == ["mid_y", "mid_z", "tip_y", "tip_z"]
+    assert all(float(v).is_integer() for v in m["position"] + m["effort"])
+    # at rest: encoders 0, load cells at their tare offsets plus noise of 0.02 N = 6 counts rms
+    lc = np.array([x["effort"] for x in msgs])
+    assert np.all(np.abs(lc.mean(axis=0) - [120, -80, 45, -30]) < 3)
+    assert 3 < lc.std(axis=0).mean() < 9
+    assert wait_for(lambda: len(read_jsonl(diag)) >= 2, timeout=20)
+    d = read_jsonl(diag)[-1]
+    assert d["clock_mode"] == "realtime" and int(d["samples_published"]) > 1000
+    assert sim.stop() == 0
+    assert "Traceback" not in sim.log_path.read_text()
+    listener.stop()
+
+
+def run_lockstep(launch, tmp_path: Path, tag: str, n: int, seed: int) -> list[dict]:
+    out = tmp_path / f"lockstep-{tag}.jsonl"
+    drv = launch([sys.executable, str(NODES / "sim_lockstep_driver.py"), str(out), str(n)],
+                 name=f"driver-{tag}")
+    sim = launch(["rod_sim", "--ros-args", "-p", "clock_mode:=lockstep", "-p", f"seed:={seed}",
+                  "-p", "lockstep_timeout:=5.0"], name=f"rod_sim-{tag}")
+    assert wait_for(lambda: not drv.alive(), timeout=120), (
+        f"driver saw {len(read_jsonl(out))} of {n}\n{sim.tail()}\n{drv.tail()}"
+    )
+    assert drv.proc.returncode == 0, drv.tail()
+    log = sim.log()
+    assert sim.stop() == 0
+    assert "no command answered" not in log, log[-2000:]
+    return read_jsonl(out)
+
+
+def test_lockstep_is_deterministic(launch, tmp_path):
+    n = 600
+    a = run_lockstep(launch, tmp_path, "a", n, seed=11)
+    b = run_lockstep(launch, tmp_path, "b", n, seed=11)
+    assert len(a) == len(b) == n
+    assert [m["stamp"] for m in a] == [k * 1_000_000 for k in range(n)]
+    assert a == b  # identical samples, hence identical commands
+    # the commands really moved the rod (the stream is not trivially constant)
+    enc = np.array([m["position"] for m in a])
+    assert np.abs(enc[:, 2]).max() > 100
+    assert len({tuple(m["effort"]) for m in a}) > n // 2  # load-cell noise, seeded
+
+
+def test_bad_commands_are_rejected_and_counted(launch, tmp_path, rclpy_context):
+    import rclpy
+    from rclpy.node import Node
+    from sensor_msgs.msg import JointState
+
+    from tentacle_msgs_py.qos import SAMPLE_QOS
+
+    raw, diag = tmp_path / "raw.jsonl", tmp_path / "diag.jsonl"
+    launch([sys.executable, str(NODES / "sim_listener.py"), str(raw), str(diag)], name="listener")
+    sim = launch(["rod_sim", "--ros-args", "-p", "noise:=false"], name="rod_sim")
+    node = Node("bad_commander", namespace="/tentacle", context=rclpy_context)
+    try:
+        pub = node.create_publisher(JointState, "sim/current_cmd", SAMPLE_QOS)
+        assert wait_for(lambda: pub.get_subscription_count() > 0, timeout=60), sim.tail()
+        assert wait_for(lambda: len(read_jsonl(diag)) >= 1, timeout=30), sim.tail()
+
+        def cmd(names, effort):
+            m = JointState()
+            m.name = list(names)
+            m.effort = [float(e) for e in effort]
+            return m
+
+        bad = [
+            cmd(["tip_y"], [math.nan]),
+            cmd(["tip_y", "tip_z"], [math.inf, 0.0]),
+            cmd(["tip_y", "tip_z"], [0.1]),  # wrong length
+            cmd(["elbow"], [0.1]),  # unknown joint
+            cmd(["tip_y", "tip_y"], [0.1, 0.1]),  # duplicate
+        ]
+        for m in bad:
+            pub.publish(m)
+        assert wait_for(lambda: int(read_jsonl(diag)[-1]["bad_commands"]) >= len(bad),
+                        timeout=30), read_jsonl(diag)[-1]
+        d = read_jsonl(diag)[-1]
+        assert int(d["bad_commands"]) == len(bad) and int(d["commands_accepted"]) == 0
+        # none of them was applied: the rod is still at rest
+        assert all(m["position"] == [0.0] * 4 for m in read_jsonl(raw)[-100:])
+        assert "ignored bad sim/current_cmd" in sim.log()
+        # a valid subset command is applied and held
+        pub.publish(cmd(["tip_y"], [0.05]))
+        assert wait_for(lambda: read_jsonl(raw)[-1]["position"][2] > 50, timeout=30)
+        assert wait_for(lambda: int(read_jsonl(diag)[-1]["commands_accepted"]) >= 1, timeout=30)
+        assert read_jsonl(raw)[-1]["position"][3] == 0.0
+    finally:
+        node.destroy_node()
+    assert sim.stop() == 0
+    assert rclpy.ok(context=rclpy_context)
+
+
+def test_bad_parameter_exits_with_code_2(launch):
+    sim = launch(["rod_sim", "--ros-args", "-p", "clock_mode:=warp"], name="rod_sim")
+    assert sim.wait(60) == 2, sim.tail()
+    assert "clock_mode" in sim.log()

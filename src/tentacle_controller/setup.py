@@ -20,6 +20,8 @@ setup(
     license="Apache-2.0",
     entry_points={
         "console_scripts": [
+            "pdc_controller = tentacle_controller.pdc_node:main",
+            "setpoint_sequencer = tentacle_controller.sequencer_node:main",
         ],
     },
 )

@@ -1,0 +1,424 @@
+"""The ``pdc_controller`` node: (21) on every paired sample of the driver (a thin ROS wrapper).
+
+Subscribes ``joint_states`` (angle, rate) and ``cable_tension`` (F), pairs them by header.stamp,
+runs :class:`~tentacle_controller.pdc.PdcLaw` and publishes ``motor_torque_cmd`` stamped with the
+sample it answers. Event-driven: no timer on the hot path. See the package README for the
+parameters, ``controller_state`` and ``/diagnostics``.
+"""
+from __future__ import annotations
+
+import math
+import sys
+import time
+from collections import deque
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rcl_interfaces.msg import ParameterDescriptor, ParameterType, SetParametersResult
+from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from sensor_msgs.msg import JointState
+
+from tentacle_controller.pairing import StampPairer
+from tentacle_controller.pdc import (
+    GAIN_LIMITS,
+    GAIN_UNITS,
+    PAPER_KC_OVER_LEVER,
+    PAPER_KD,
+    PAPER_KP,
+    PdcGains,
+    PdcLaw,
+    validate_gain,
+)
+from tentacle_controller.setpoints import DEFAULT_MAX_SETPOINT_DEG, check_setpoint
+from tentacle_msgs_py.convert import joint_state_to_arrays, ns_to_time, time_to_ns
+from tentacle_msgs_py.errors import ContractError
+from tentacle_msgs_py.names import (
+    CABLE_TENSION,
+    CONTROLLER_STATE,
+    CONTROLLER_STATE_FIELDS,
+    DEFAULT_NAMESPACE,
+    DIAGNOSTICS,
+    JOINT_STATES,
+    JOINTS,
+    MOTOR_TORQUE_CMD,
+    SETPOINT,
+)
+from tentacle_msgs_py.qos import DIAGNOSTICS_QOS, SAMPLE_QOS, SETPOINT_QOS, STATE_QOS
+from tentacle_msgs_py.ros_params import (
+    declare_joints,
+    declare_robot_description,
+    float_descriptor,
+    int_descriptor,
+)
+from tentacle_msgs_py.runtime import run_node
+from tentacle_msgs_py.validate import check_range
+
+NODE_NAME = "pdc_controller"
+GAIN_DESCRIPTIONS = {
+    "kp": "proportional gain of (21) on the angle error",
+    "kd": "rate gain of (21) on the driver's angle-rate estimate",
+    "kc": "tension coupling of (21): motor torque per newton of cable tension",
+}
+#: Ranges of the runtime-changeable scalar parameters (name -> (lo, hi)).
+SCALAR_RANGES = {"sensor_timeout": (0.001, 60.0), "max_setpoint_deg": (0.0, 90.0)}
+
+
+def gain_parameter(joint: str, gain: str) -> str:
+    """ros2_control-style parameter name of one gain: ``gains.<joint>.<kp|kd|kc>``."""
+    return f"gains.{joint}.{gain}"
+
+
+class PdcControllerNode(Node):
+    """(21) per joint, event-driven on the driver's samples."""
+
+    def __init__(self, **kwargs: Any) -> None:
+        kwargs.setdefault("namespace", DEFAULT_NAMESPACE)
+        super().__init__(NODE_NAME, **kwargs)
+        self.joints = declare_joints(self)
+        self.robot = declare_robot_description(self)
+        gains = {j: self._declare_gains(j) for j in self.joints}
+        self.law = PdcLaw(self.joints, self.robot, gains)
+        self.sensor_timeout = self._declare_float(
+            "sensor_timeout", 0.1, "no paired sample for this long [s, node clock]: stale, "
+            "stop commanding (the driver's watchdog zeroes the motors)")
+        self.max_setpoint_deg = self._declare_float(
+            "max_setpoint_deg", DEFAULT_MAX_SETPOINT_DEG, "largest |setpoint| accepted [deg] "
+            "(20: the small-deflection model's range of validity)")
+        self.clamp_setpoints = bool(self._declare(
+            "clamp_setpoints", False, ParameterDescriptor(
+                description="true: clamp a setpoint beyond max_setpoint_deg to the limit; "
+                "false: refuse it", type=ParameterType.PARAMETER_BOOL)))
+        self.state_decimation = int(self._declare(
+            "state_decimation", 10, int_descriptor(
+                "publish controller_state on every N-th paired sample (0 = never)", 0, 100000,
+                read_only=True)))
+        diag_period = float(self._declare(
+            "diagnostics_period", 1.0, float_descriptor(
+                "period of the /diagnostics report [s, node clock]", 0.05, 60.0,
+                read_only=True)))
+
+        # joint selection: message arrays are unpacked in JOINTS order, then indexed
+        self._sel = np.array([JOINTS.index(j) for j in self.joints], dtype=np.intp)
+        self.pairer: StampPairer[tuple[np.ndarray, np.ndarray, np.ndarray],
+                                 tuple[np.ndarray, np.ndarray]] = StampPairer(64)
+        self._cmd_msg = JointState()
+        self._state_msg = JointState()
+        self._state_msg.name = [f"{j}.{f}" for j in self.joints for f in CONTROLLER_STATE_FIELDS]
+
+        # bookkeeping for /diagnostics
+        self.stale = True
+        self.ever_sampled = False
+        self.last_sample_clock_ns: int | None = None
+        self.stale_since_ns: int | None = None
+        self.bad_samples = 0
+        self.incomplete_samples = 0
+        self.refused_setpoints = 0
+        self.last_refused_setpoint = ""
+        self.refused_gains = 0
+        self.last_refused_gain = ""
+        self.saturations = np.zeros(len(self.joints), dtype=np.int64)
+        self.commands = 0
+        self._reported = (0, 0, 0, 0)  # commands, refusals, saturations at the last report
+        self._last_report_ns = self.get_clock().now().nanoseconds
+        self._compute_ns: deque[int] = deque(maxlen=2000)
+        self._pending_gains: dict[str, PdcGains] = {}
+
+        self.cmd_pub = self.create_publisher(JointState, MOTOR_TORQUE_CMD, SAMPLE_QOS)
+        self.state_pub = self.create_publisher(JointState, CONTROLLER_STATE, STATE_QOS)
+        self.diag_pub = self.create_publisher(DiagnosticArray, DIAGNOSTICS, DIAGNOSTICS_QOS)
+        self.create_subscription(JointState, JOINT_STATES, self.on_joint_states, SAMPLE_QOS)
+        self.create_subscription(JointState, CABLE_TENSION, self.on_cable_tension, SAMPLE_QOS)
+        self.create_subscription(JointState, SETPOINT, self.on_setpoint, SETPOINT_QOS)
+        self.add_pre_set_parameters_callback(self._pre_set_parameters)
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+        self.add_post_set_parameters_callback(self._post_set_parameters)
+        self.create_timer(min(0.05, self.sensor_timeout / 2.0), self._check_stale)
+        self.create_timer(diag_period, self.publish_diagnostics)
+
+        g = "; ".join(f"{j}: kp {self.law.kp[i]:.4g} kd {self.law.kd[i]:.4g} kc "
+                      f"{self.law.kc[i]:.4g} -> Kp {self.law.Kp[i]:.4g} Kd {self.law.Kd[i]:.4g} "
+                      f"Jeff {self.law.Jeff[i]:.4g}" for i, j in enumerate(self.joints))
+        self.get_logger().info(f"PDC law (21) on {list(self.joints)}: {g}")
+
+    # --- parameters ----------------------------------------------------------------------------
+    def _declare(self, name: str, default: Any, descriptor: ParameterDescriptor) -> Any:
+        try:
+            return self.declare_parameter(name, default, descriptor).value
+        except InvalidParameterTypeException as exc:
+            kind = type(default).__name__
+            raise ContractError(
+                f"parameter {name}: wrong type ({exc}); give a {kind}"
+                + (" such as 0.0 (not 0)" if kind == "float" else "")) from None
+        except InvalidParameterValueException as exc:
+            raise ContractError(f"parameter {name}: refused: {exc}") from None
+
+    def _declare_float(self, name: str, default: float, description: str) -> float:
+        lo, hi = SCALAR_RANGES[name]
+        value = self._declare(name, float(default), float_descriptor(description, lo, hi))
+        return check_range(value, lo, hi, what=f"parameter {name}")
+
+    def _declare_gains(self, joint: str) -> PdcGains:
+        defaults = {"kp": PAPER_KP, "kd": PAPER_KD,
+                    "kc": PAPER_KC_OVER_LEVER * self.robot.actuator(joint).tension_lever}
+        values = {}
+        for g, default in defaults.items():
+            name = gain_parameter(joint, g)
+            d = float_descriptor(f"{GAIN_DESCRIPTIONS[g]} [{GAIN_UNITS[g]}]", 0.0, GAIN_LIMITS[g])
+            values[g] = validate_gain(self._declare(name, default, d), what=f"parameter {name}",
+                                      hi=GAIN_LIMITS[g])
+        return PdcGains(**values)
+
+    def _check_parameter(self, p: Parameter) -> str | None:
+        """The reason ``p`` is refused, or None."""
+        try:
+            if p.name.startswith("gains."):
+                _, joint, g = p.name.split(".")
+                validate_gain(p.value, what=f"parameter {p.name}", hi=GAIN_LIMITS[g])
+            elif p.name in SCALAR_RANGES:
+                check_range(p.value, *SCALAR_RANGES[p.name], what=f"parameter {p.name}")
+        except (ContractError, TypeError, KeyError, ValueError) as exc:
+            return str(exc)
+        return None
+
+    def _pre_set_parameters(self, params: list[Parameter]) -> list[Parameter]:
+        # rclpy's descriptor range check refuses negative, NaN and inf before the on-set
+        # callback runs; count and log those refusals here, with the library's reason.
+        for p in params:
+            reason = self._check_parameter(p)
+            if reason is not None and p.name.startswith("gains."):
+                self._refuse_gain(reason)
+        return params
+
+    def _refuse_gain(self, reason: str) -> None:
+        self.refused_gains += 1
+        self.last_refused_gain = reason
+        self.get_logger().warning(f"refused gain change: {reason}; the old value stays")
+
+    def _on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
+        new: dict[str, PdcGains] = {}
+        for p in params:
+            reason = self._check_parameter(p)
+            if reason is not None:  # gains: already counted and logged by the pre-set callback
+                return SetParametersResult(successful=False, reason=reason)
+            if p.name.startswith("gains."):
+                _, joint, g = p.name.split(".")
+                base = new.get(joint, self.law.gains(joint))
+                new[joint] = base.replace(**{g: float(p.value)})
+        self._pending_gains = new
+        return SetParametersResult(successful=True)
+
+    def _post_set_parameters(self, params: list[Parameter]) -> None:
+        for joint, gains in self._pending_gains.items():
+            self.law.set_gains(joint, gains)  # acts from the next sample
+            i = self.law.index(joint)
+            self.get_logger().info(
+                f"gains {joint}: kp {gains.kp:.4g} kd {gains.kd:.4g} kc {gains.kc:.4g} -> "
+                f"Kp {self.law.Kp[i]:.4g} Kd {self.law.Kd[i]:.4g} Jeff {self.law.Jeff[i]:.4g}, "
+                f"predicted error {math.degrees(self.law.steady_state_error[i]):.4g} deg")
+        self._pending_gains = {}
+        for p in params:
+            if p.name == "sensor_timeout":
+                self.sensor_timeout = float(p.value)
+            elif p.name == "max_setpoint_deg":
+                self.max_setpoint_deg = float(p.value)
+            elif p.name == "clamp_setpoints":
+                self.clamp_setpoints = bool(p.value)
+
+    # --- samples -------------------------------------------------------------------------------
+    def on_joint_states(self, msg: JointState) -> None:
+        t0 = time.perf_counter_ns()
+        try:
+            arrays, present = joint_state_to_arrays(msg, JOINTS, ("position", "velocity"),
+                                                    what="joint_states")
+        except ContractError as exc:
+            self._bad_sample(exc)
+            return
+        half = (arrays["position"][self._sel], arrays["velocity"][self._sel], present[self._sel])
+        pair = self.pairer.add_a(time_to_ns(msg.header.stamp), half)
+        if pair is not None:
+            self._on_pair(*pair, t0)
+
+    def on_cable_tension(self, msg: JointState) -> None:
+        t0 = time.perf_counter_ns()
+        try:
+            arrays, present = joint_state_to_arrays(msg, JOINTS, ("effort",),
+                                                    what="cable_tension")
+        except ContractError as exc:
+            self._bad_sample(exc)
+            return
+        half = (arrays["effort"][self._sel], present[self._sel])
+        pair = self.pairer.add_b(time_to_ns(msg.header.stamp), half)
+        if pair is not None:
+            self._on_pair(*pair, t0)
+
+    def _bad_sample(self, exc: Exception) -> None:
+        self.bad_samples += 1
+        self.get_logger().warning(f"sample refused: {exc}", throttle_duration_sec=1.0)
+
+    def _on_pair(
+        self,
+        stamp: int,
+        js: tuple[np.ndarray, np.ndarray, np.ndarray],
+        ft: tuple[np.ndarray, np.ndarray],
+        t0: int,
+    ) -> None:
+        angle, rate, p_js = js
+        tension, p_ft = ft
+        present = p_js & p_ft
+        if not present.any():
+            self.incomplete_samples += 1
+            self.get_logger().warning(
+                f"samples carry none of {list(self.joints)} in both joint_states and "
+                "cable_tension; not commanding", throttle_duration_sec=1.0)
+            return
+        now = self.get_clock().now().nanoseconds
+        self.last_sample_clock_ns = now
+        if self.stale:
+            self._resume(now)
+        out = self.law.update(stamp, angle, rate, tension, present)
+        self.saturations += out.saturated
+        msg = self._cmd_msg
+        if present.all():
+            msg.name = list(self.joints)
+            msg.effort = out.tau.tolist()
+        else:
+            msg.name = [j for j, p in zip(self.joints, present, strict=True) if p]
+            msg.effort = out.tau[present].tolist()
+        msg.header.stamp = ns_to_time(stamp)
+        self.cmd_pub.publish(msg)
+        self.commands += 1
+        self._compute_ns.append(time.perf_counter_ns() - t0)
+        if self.state_decimation and self.commands % self.state_decimation == 0:
+            self._publish_state(stamp)
+
+    def _publish_state(self, stamp: int) -> None:
+        law, out = self.law, self.law.last
+        if out is None:
+            return
+        cols = (out.error, law.Kp, law.Kd, law.Jeff, law.steady_state_error, out.V)
+        self._state_msg.position = np.column_stack(cols).ravel().tolist()
+        self._state_msg.header.stamp = ns_to_time(stamp)
+        self.state_pub.publish(self._state_msg)
+
+    # --- setpoints -----------------------------------------------------------------------------
+    def on_setpoint(self, msg: JointState) -> None:
+        try:
+            checked = check_setpoint(msg.name, msg.position, self.joints,
+                                     math.radians(self.max_setpoint_deg),
+                                     clamp=self.clamp_setpoints)
+        except ContractError as exc:
+            self.refused_setpoints += 1
+            self.last_refused_setpoint = str(exc)
+            self.get_logger().warning(f"setpoint refused: {exc}; targets unchanged")
+            return
+        for j, asked in checked.clamped.items():
+            self.get_logger().warning(
+                f"setpoint {j}: {math.degrees(asked):.4g} deg clamped to "
+                f"{math.degrees(checked.targets[j]):.4g} deg (max_setpoint_deg)")
+        if checked.ignored:
+            self.get_logger().info(f"setpoint for {list(checked.ignored)} ignored: not in "
+                                   f"this controller's joints {list(self.joints)}")
+        if not checked.targets:
+            return
+        self.law.set_setpoints(checked.targets)
+        parts = []
+        for j, v in checked.targets.items():
+            i = self.law.index(j)
+            parts.append(f"{j} -> {math.degrees(v):.4g} deg (predicted final "
+                         f"{math.degrees(self.law.predicted_angle[i]):.4g} deg, (31))")
+        self.get_logger().info("setpoint " + ", ".join(parts))
+
+    # --- staleness and diagnostics -------------------------------------------------------------
+    def _check_stale(self) -> None:
+        if self.stale or self.last_sample_clock_ns is None:
+            return
+        now = self.get_clock().now().nanoseconds
+        age = (now - self.last_sample_clock_ns) * 1e-9
+        if age > self.sensor_timeout:
+            self.stale = True
+            self.stale_since_ns = now
+            self.pairer.clear()
+            self.get_logger().error(
+                f"sensors stale: no paired sample for {age:.3f} s (sensor_timeout "
+                f"{self.sensor_timeout} s); not commanding, the driver's watchdog zeroes the "
+                "motors")
+            self.publish_diagnostics()
+
+    def _resume(self, now: int) -> None:
+        self.stale = False
+        if self.ever_sampled:
+            gap = (now - (self.stale_since_ns or now)) * 1e-9
+            self.get_logger().info(f"samples resumed after {gap:.3f} s stale; commanding again")
+        else:
+            self.get_logger().info("first paired sample; commanding")
+        self.ever_sampled = True
+        self.publish_diagnostics()
+
+    def publish_diagnostics(self) -> None:
+        now = self.get_clock().now().nanoseconds
+        period = max((now - self._last_report_ns) * 1e-9, 1e-9)
+        commands0, refused_sp0, refused_g0, sat0 = self._reported
+        sat_total = int(self.saturations.sum())
+        rate = (self.commands - commands0) / period
+        st = DiagnosticStatus(name=f"{NODE_NAME}: control loop", hardware_id="tentacle")
+        if self.stale and self.ever_sampled:
+            st.level = DiagnosticStatus.ERROR
+            st.message = (f"stale: no paired sample for > {self.sensor_timeout} s; "
+                          "not commanding")
+        elif self.stale:
+            st.level = DiagnosticStatus.WARN
+            st.message = "waiting for the first paired sample; not commanding"
+        elif sat_total > sat0:
+            st.level = DiagnosticStatus.WARN
+            st.message = f"commanding at {rate:.0f} Hz; torque saturated"
+        elif self.refused_setpoints > refused_sp0 or self.refused_gains > refused_g0:
+            st.level = DiagnosticStatus.WARN
+            st.message = f"commanding at {rate:.0f} Hz; refused input (see values)"
+        else:
+            st.level = DiagnosticStatus.OK
+            st.message = f"commanding at {rate:.0f} Hz"
+        age = ("" if self.last_sample_clock_ns is None
+               else f"{(now - self.last_sample_clock_ns) * 1e-9:.3f}")
+        comp = np.array(self._compute_ns, dtype=np.float64)
+        p50, p99 = (np.percentile(comp, [50, 99]) * 1e-3) if comp.size else (math.nan, math.nan)
+        kv = [
+            ("stale", str(self.stale).lower()),
+            ("sample_rate_hz", f"{rate:.1f}"),
+            ("commands", str(self.commands)),
+            ("seconds_since_sample", age),
+            ("sensor_timeout_s", f"{self.sensor_timeout}"),
+            ("unpaired_dropped", str(self.pairer.dropped_unpaired)),
+            ("late_dropped", str(self.pairer.dropped_late)),
+            ("bad_samples", str(self.bad_samples)),
+            ("incomplete_samples", str(self.incomplete_samples)),
+            ("refused_setpoints", str(self.refused_setpoints)),
+            ("last_refused_setpoint", self.last_refused_setpoint),
+            ("refused_gains", str(self.refused_gains)),
+            ("last_refused_gain", self.last_refused_gain),
+            ("saturations", str(sat_total)),
+            ("compute_us_p50", f"{p50:.1f}"),
+            ("compute_us_p99", f"{p99:.1f}"),
+        ]
+        for i, j in enumerate(self.joints):
+            kv.append((f"{j}.saturations", str(int(self.saturations[i]))))
+            kv.append((f"{j}.setpoint_rad", f"{self.law.setpoint[i]:.6g}"))
+            g = self.law.gains(j)
+            kv.append((f"{j}.gains", f"kp {g.kp:.6g} kd {g.kd:.6g} kc {g.kc:.6g}"))
+        st.values = [KeyValue(key=k, value=v) for k, v in kv]
+        arr = DiagnosticArray(status=[st])
+        arr.header.stamp = self.get_clock().now().to_msg()
+        self.diag_pub.publish(arr)
+        self._reported = (self.commands, self.refused_setpoints, self.refused_gains, sat_total)
+        self._last_report_ns = now
+
+
+def main(args: Sequence[str] | None = None) -> None:
+    sys.exit(run_node(PdcControllerNode, args))
+
+
+if __name__ == "__main__":
+    main()

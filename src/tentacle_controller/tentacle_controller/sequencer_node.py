@@ -1,0 +1,144 @@
+"""The ``setpoint_sequencer`` node: step sequences of setpoints on the latched ``setpoint`` topic.
+
+The logic is :class:`tentacle_controller.sequence.Sequencer` (ROS-free); this node reads the
+parameters, polls it on a timer of the node clock (so ``use_sim_time`` under lockstep ``/clock``
+works) and publishes each new target, in radians, stamped with the node clock.
+"""
+from __future__ import annotations
+
+import math
+import sys
+from collections.abc import Sequence
+from typing import Any
+
+from rcl_interfaces.msg import ParameterDescriptor, ParameterType
+from rclpy.duration import Duration
+from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+
+from tentacle_controller.sequence import Sequencer, StepSequence
+from tentacle_controller.setpoints import DEFAULT_MAX_SETPOINT_DEG
+from tentacle_msgs_py.convert import ns_to_time
+from tentacle_msgs_py.errors import ContractError
+from tentacle_msgs_py.names import DEFAULT_NAMESPACE, JOINTS, SETPOINT
+from tentacle_msgs_py.qos import SETPOINT_QOS
+from tentacle_msgs_py.runtime import run_node
+from tentacle_msgs_py.validate import check_joint_names
+
+NODE_NAME = "setpoint_sequencer"
+
+
+def _number(name: str, value: Any) -> float:
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        raise ContractError(f"parameter {name}: {value!r} is not a number")
+    return float(value)
+
+
+class SetpointSequencerNode(Node):
+    """Publishes ``steps_deg`` one after the other, ``dwell`` seconds each."""
+
+    def __init__(self, **kwargs: Any) -> None:
+        kwargs.setdefault("namespace", DEFAULT_NAMESPACE)
+        super().__init__(NODE_NAME, **kwargs)
+        joint = self._declare("joint", "tip_y", "the joint to step (used when 'joints' is empty)",
+                              ParameterType.PARAMETER_STRING)
+        joints = self._declare("joints", [], "joints to step together (overrides 'joint')",
+                               ParameterType.PARAMETER_STRING_ARRAY)
+        steps = self._declare("steps_deg", [10.0, 20.0, 0.0],
+                              "targets [deg], published in rad; numbers (ints accepted)", None)
+        dwell = self._declare("dwell", 5.0, "time each step is held [s, node clock]", None)
+        delay = self._declare("start_delay", 1.0, "wait before the first step [s, node clock]",
+                              None)
+        repeat = self._declare("repeat", 1, "how many times the sequence runs (0 = forever)",
+                               ParameterType.PARAMETER_INTEGER)
+        at_end = self._declare("at_end", "hold", "after the last step: hold (stay up, the last "
+                               "target stays latched) or exit", ParameterType.PARAMETER_STRING)
+        tick = self._declare("tick", 0.01, "how often the clock is checked [s]", None)
+
+        names = list(joints) if joints else [joint]
+        self.joints = check_joint_names(names, JOINTS, what="parameter joints/joint")
+        if not isinstance(steps, list | tuple) or not steps:
+            raise ContractError(f"parameter steps_deg: {steps!r} must be a non-empty list")
+        steps_deg = [_number("steps_deg", v) for v in steps]
+        self.sequence = StepSequence.from_degrees(
+            steps_deg, _number("dwell", dwell), _number("start_delay", delay), int(repeat),
+            str(at_end))
+        self.tick = _number("tick", tick)
+        if not 0.0 < self.tick <= 1.0:
+            raise ContractError(f"parameter tick: {self.tick} s must be in (0, 1]")
+        big = [v for v in steps_deg if abs(v) > DEFAULT_MAX_SETPOINT_DEG]
+        if big:
+            self.get_logger().warning(
+                f"steps {big} deg exceed {DEFAULT_MAX_SETPOINT_DEG} deg: pdc_controller refuses "
+                "them unless its max_setpoint_deg / clamp_setpoints say otherwise")
+        self.seq = Sequencer(self.sequence)
+        self._done = False
+        self.pub = self.create_publisher(JointState, SETPOINT, SETPOINT_QOS)
+        self.create_timer(self.tick, self._on_tick)
+        total = self.sequence.total_steps
+        self.get_logger().info(
+            f"sequence on {list(self.joints)}: {steps_deg} deg, dwell {self.sequence.dwell} s, "
+            f"start_delay {self.sequence.start_delay} s, "
+            f"{'forever' if total is None else f'{self.sequence.repeat} pass(es)'}, "
+            f"at_end {self.sequence.at_end}")
+
+    def _declare(self, name: str, default: Any, description: str,
+                 kind: int | None) -> Any:
+        d = ParameterDescriptor(description=description, read_only=True)
+        if kind is None:
+            d.dynamic_typing = True
+        else:
+            d.type = kind
+        try:
+            return self.declare_parameter(name, default, d).value
+        except InvalidParameterTypeException as exc:
+            raise ContractError(f"parameter {name}: wrong type ({exc})") from None
+        except InvalidParameterValueException as exc:
+            raise ContractError(f"parameter {name}: refused: {exc}") from None
+
+    def _now_s(self) -> float | None:
+        ns = self.get_clock().now().nanoseconds
+        return None if ns == 0 else ns * 1e-9  # 0: sim time before the first /clock
+
+    def _on_tick(self) -> None:
+        t = self._now_s()
+        if t is None or self._done:
+            return
+        if not self.seq.started:
+            self.seq.start(t)
+            return
+        step = self.seq.poll(t)
+        if step is not None:
+            msg = JointState()
+            msg.header.stamp = ns_to_time(self.get_clock().now().nanoseconds)
+            msg.name = list(self.joints)
+            msg.position = [step.target] * len(self.joints)
+            self.pub.publish(msg)
+            n = len(self.sequence.steps)
+            skipped = f" ({step.skipped} step(s) skipped: clock jump)" if step.skipped else ""
+            self.get_logger().info(
+                f"step {step.slot + 1}/{n} pass {step.pass_ + 1}: {list(self.joints)} -> "
+                f"{math.degrees(step.target):.4g} deg ({step.target:.6g} rad) at "
+                f"t = {self.seq.elapsed(t):.3f} s{skipped}")
+        if self.seq.finished(t):
+            self._done = True
+            self.get_logger().info(f"sequence finished at t = {self.seq.elapsed(t):.3f} s; "
+                                   "exiting (at_end = exit)")
+
+    def finished(self) -> bool:
+        """run_node leaves its loop when an ``exit`` sequence is over."""
+        return self._done
+
+    def close(self) -> None:
+        """Before the node goes (and its latched sample with it), let subscribers ack it."""
+        self.pub.wait_for_all_acked(Duration(seconds=1.0))
+
+
+def main(args: Sequence[str] | None = None) -> None:
+    sys.exit(run_node(SetpointSequencerNode, args))
+
+
+if __name__ == "__main__":
+    main()
+

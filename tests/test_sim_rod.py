@@ -10,7 +10,7 @@ import math
 import numpy as np
 import pytest
 from numpy.testing import assert_allclose
-from scipy.optimize import brentq
+from scipy.optimize import brentq, fsolve
 
 from tentacle_msgs_py.errors import ContractError
 from tentacle_msgs_py.robot import Actuator, RobotDescription
@@ -154,24 +154,82 @@ def test_slope_clamped_tip_roots():
     assert_allclose(sim, ref, rtol=5e-3)
 
 
+def two_station_char(robot: RobotDescription, Z_mid, Z_tip):
+    """det of the exact boundary/interface conditions of a rod with a point rotary impedance
+    Z_mid(s) at L/2 and Z_tip(s) at L (segment-wise cos/sin/cosh/sinh solutions)."""
+    L, EI, rhoA = robot.rod.length, robot.rod.bending_stiffness, robot.rod.mass_per_length
+
+    def H(beta, x):
+        c, s_, ch, sh = np.cos(beta * x), np.sin(beta * x), np.cosh(beta * x), np.sinh(beta * x)
+        return np.array([
+            [c, s_, ch, sh],
+            [-beta * s_, beta * c, beta * sh, beta * ch],
+            [-beta**2 * c, -beta**2 * s_, beta**2 * ch, beta**2 * sh],
+            [beta**3 * s_, -beta**3 * c, beta**3 * sh, beta**3 * ch],
+        ])
+
+    def det(s: complex) -> complex:
+        beta = (-rhoA * s * s / EI) ** 0.25
+        M = np.zeros((8, 8), dtype=complex)
+        h0, hm, hL = H(beta, 0.0), H(beta, L / 2), H(beta, L)
+        M[0:2, 0:4] = h0[0:2]  # clamp
+        M[2, 0:4], M[2, 4:8] = hm[0], -hm[0]  # w continuous
+        M[3, 0:4], M[3, 4:8] = hm[1], -hm[1]  # slope continuous
+        M[4, 0:4], M[4, 4:8] = hm[3], -hm[3]  # shear continuous (no point force)
+        # moment jump: EI (w''+ - w''-) = Z_mid w'
+        M[5, 4:8] = EI * hm[2]
+        M[5, 0:4] = -EI * hm[2] - Z_mid(s) * hm[1]
+        M[6, 4:8] = EI * hL[2] + Z_tip(s) * hL[1]  # EI w''(L) = -Z_tip w'(L)
+        M[7, 4:8] = hL[3]  # free of shear
+        M /= np.linalg.norm(M, axis=1, keepdims=True)
+        return complex(np.linalg.det(M))
+
+    return det
+
+
+def solve_complex(f, f_hz: float, zeta: float) -> complex:
+    w = 2 * math.pi * f_hz
+    v = fsolve(lambda p: [f(complex(*p)).real, f(complex(*p)).imag],
+               [-zeta * w, w * math.sqrt(1 - zeta**2)], xtol=1e-13)
+    s = complex(*v)
+    assert abs(f(s)) < 1e-9
+    return s
+
+
 def test_two_section_unpowered_mid_motor_moves_the_first_mode():
     # PHYSICS.md: with the mid cables attached, the mid motor's reflected inertia at L/2 (an
     # unpowered mid motor, the tip under the paper's PDC at kc = 0) moves the first mode to about
-    # 1.85 Hz (from 4.457 Hz in the one-section robot).
+    # 1.85 Hz (from 4.457 Hz in the one-section robot). Reference: the exact interface/boundary
+    # determinant solved for complex s.
     from tentacle_sim.runner import PDCLaw, pdc_closed_loop
 
     robot = RobotDescription(cabled_stations=("mid", "tip"))
     act = robot.actuator("mid_y")
-    assert_allclose(act.motor_inertia * act.transmission**2, 8e-3)
-    model = RodModel(robot, damping_ratio=0.0)
+    T = act.transmission
+    assert_allclose(act.motor_inertia * T**2, 8e-3)
     law = PDCLaw(kp=[0, 0, 0.38, 0], kd=[0, 0, 0.04, 0], kc=0.0)
+    Kp, Kd, Jeff = (g[TIP_Y] for g in law.effective_gains(robot))
+
+    def Z_tip(s):
+        return Jeff * s * s + Kd * s + Kp
+
+    def Z_mid(s):
+        return act.motor_inertia * T**2 * s * s + act.motor_friction * T**2 * s
+
+    # the determinant reproduces the one-section reference when the mid impedance is removed
+    s1 = solve_complex(two_station_char(robot, lambda s: 0.0, Z_tip), 4.457, 0.005)
+    assert abs(s1) / (2 * math.pi) == pytest.approx(4.457, rel=1e-3)
+    s_ref = solve_complex(two_station_char(robot, Z_mid, Z_tip), 1.85, 0.15)
+    assert abs(s_ref) / (2 * math.pi) == pytest.approx(1.85, rel=0.01)
+
+    model = RodModel(robot, damping_ratio=0.0)
     w, V = np.linalg.eig(pdc_closed_loop(model, law)[0])
     n_y = model.n_states // 2
-    y_modes = sorted(
-        abs(e) / (2 * math.pi) for e, v in zip(w, V.T, strict=True)
-        if e.imag > 1e-6 and np.linalg.norm(v[:n_y]) > np.linalg.norm(v[n_y:])
-    )
-    assert 1.80 < y_modes[0] < 1.90
+    y_modes = [e for e, v in zip(w, V.T, strict=True)
+               if e.imag > 1e-6 and np.linalg.norm(v[:n_y]) > np.linalg.norm(v[n_y:])]
+    s = min(y_modes, key=abs)
+    assert abs(s) == pytest.approx(abs(s_ref), rel=5e-3)
+    assert -s.real / abs(s) == pytest.approx(-s_ref.real / abs(s_ref), rel=1e-2)
 
 
 # --- statics ---------------------------------------------------------------------------------

@@ -1,0 +1,41 @@
+"""The printed validation table (python -m tentacle_sim.validation) stays within its tolerances,
+and the node's command bookkeeping (ROS-free part) rejects what it must."""
+from __future__ import annotations
+
+import math
+from types import SimpleNamespace
+
+import numpy as np
+
+from tentacle_sim.validation import closed_loop_rows, frequency_rows, statics_rows
+
+TOL = {"0.1 %": 1e-3, "0.5 %": 5e-3, "1 %": 1e-2, "1e-9": 1e-9}
+
+
+def test_validation_table_within_tolerances():
+    rows = frequency_rows() + statics_rows() + closed_loop_rows()
+    assert len(rows) == 22
+    for name, ref, sim, tol in rows:
+        assert abs(sim - ref) <= TOL[tol] * abs(ref), (name, ref, sim)
+
+
+def msg(names, effort, stamp_ns=0):
+    st = SimpleNamespace(sec=stamp_ns // 1_000_000_000, nanosec=stamp_ns % 1_000_000_000)
+    return SimpleNamespace(name=list(names), effort=list(effort), position=[], velocity=[],
+                           header=SimpleNamespace(stamp=st))
+
+
+def test_command_inbox_holds_valid_subsets_and_counts_bad_ones():
+    from tentacle_sim.rod_sim_node import CommandInbox
+
+    box = CommandInbox(("mid_y", "tip_y", "tip_z"))
+    assert box.offer(msg(["tip_y"], [0.5], 7_000_000)) == 7_000_000
+    assert box.offer(msg(["tip_z", "mid_y"], [-0.25, 0.1], 8_000_000)) == 8_000_000
+    np.testing.assert_array_equal(box.current(), [0.1, 0.0, 0.5, -0.25])
+    for bad in (msg(["tip_y"], [math.nan]), msg(["tip_y"], [math.inf]),
+                msg(["tip_y", "tip_z"], [1.0]), msg(["mid_z"], [1.0]),  # not in joints
+                msg(["elbow"], [1.0]), msg(["tip_y", "tip_y"], [1.0, 2.0])):
+        assert box.offer(bad) is None
+    assert box.rejected == 6 and box.accepted == 2
+    assert "tip_y" in box.last_error
+    np.testing.assert_array_equal(box.current(), [0.1, 0.0, 0.5, -0.25])  # nothing applied

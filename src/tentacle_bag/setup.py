@@ -20,6 +20,8 @@ setup(
     license="Apache-2.0",
     entry_points={
         "console_scripts": [
+            "tentacle_record = tentacle_bag.record_node:main",
+            "tentacle_play = tentacle_bag.play_node:main",
         ],
     },
 )

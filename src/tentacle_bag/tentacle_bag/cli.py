@@ -1,0 +1,121 @@
+"""``tentacle bag``: info, analyze, plot, repair (ROS-free).
+
+    tentacle bag info BAG                  topics, types, counts, rates, duration, config records
+    tentacle bag analyze BAG [--json]      step metrics, (31), tension ripple, latency, misses
+    tentacle bag plot BAG... --out DIR     Figure 5 and Figure 6 PNGs (bags overlaid)
+    tentacle bag repair BAG                rebuild a killed recorder's bag
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from collections.abc import Sequence
+from datetime import UTC, datetime
+
+from tentacle_bag.errors import BagError
+
+
+def format_info(path: str) -> str:
+    """The text of ``tentacle bag info``."""
+    from tentacle_bag.config import RECORD_NAME, read_configs
+    from tentacle_bag.reader import BagReader
+
+    with BagReader(path) as bag:
+        lines = [f"bag:       {path}"]
+        for f in bag.files:
+            lines.append(f"file:      {f.name} ({f.stat().st_size / 2**20:.2f} MiB, chunks: "
+                         f"{', '.join(sorted(bag.compression)) or '-'})")
+        if bag.message_count:
+            t0 = datetime.fromtimestamp(bag.start_ns / 1e9, tz=UTC)
+            t1 = datetime.fromtimestamp(bag.end_ns / 1e9, tz=UTC)
+            lines.append(f"duration:  {bag.duration_s:.3f} s "
+                         f"({t0:%Y-%m-%d %H:%M:%S.%f}"[:-3] + f" to {t1:%H:%M:%S.%f}"[:-3]
+                         + " UTC)")
+        lines.append(f"messages:  {bag.message_count}")
+        rows = []
+        for t in sorted(bag.topics.values(), key=lambda t: t.name):
+            rate = t.count / bag.duration_s if bag.duration_s > 0 and t.count > 1 else 0.0
+            rows.append((t.name, t.type, str(t.count), f"{rate:.1f}", t.qos_text))
+        head = ("topic", "type", "count", "rate [Hz]", "offered QoS")
+        widths = [max(len(h), *(len(r[i]) for r in rows)) if rows else len(h)
+                  for i, h in enumerate(head)]
+        lines.append("")
+        lines.append("  ".join(h.ljust(w) for h, w in zip(head, widths, strict=True)))
+        for r in rows:
+            lines.append("  ".join(c.ljust(w) for c, w in zip(r, widths, strict=True)))
+        recs = bag.metadata()
+        names: dict[str, int] = {}
+        for name, _ in recs:
+            names[name] = names.get(name, 0) + 1
+        lines.append("")
+        lines.append("metadata records: " + (", ".join(f"{n} x{c}" for n, c in names.items())
+                                             or "none"))
+        configs = read_configs([d for n, d in recs if n == RECORD_NAME])
+        if configs:
+            last = configs[-1]
+            lines.append(f"config:    {len(last.nodes)} node(s): {', '.join(sorted(last.nodes))}")
+            lines.append(f"robot:     from {last.robot_source or '?'}")
+            for joint in ("mid_y", "mid_z", "tip_y", "tip_z"):
+                g = last.gains(joint)
+                if g is not None:
+                    lever = last.robot().actuator(joint).tension_lever
+                    lines.append(f"gains:     {joint}: {g.label(lever)} ({g.node})")
+        return "\n".join(lines)
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="tentacle bag", description=__doc__.split("\n\n")[0],
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    sub = p.add_subparsers(dest="command", required=True, metavar="command")
+    s = sub.add_parser("info", help="topics, types, counts, rates, duration")
+    s.add_argument("bag")
+    s = sub.add_parser("analyze", help="step metrics against (31), tension ripple, latency")
+    s.add_argument("bag")
+    s.add_argument("--json", action="store_true", help="print JSON instead of tables")
+    s.add_argument("--markdown", action="store_true", help="print markdown tables")
+    s.add_argument("--joint", default=None, help="only this joint's steps")
+    s = sub.add_parser("plot", help="Figure 5 and 6 PNGs, bags overlaid")
+    s.add_argument("bags", nargs="+", metavar="BAG")
+    s.add_argument("--out", required=True, help="directory for the PNGs")
+    s.add_argument("--joint", default=None)
+    s = sub.add_parser("repair", help="make a killed recorder's bag readable")
+    s.add_argument("bag")
+    s.add_argument("--no-backup", action="store_true",
+                   help="do not keep the damaged file as <file>.broken")
+    return p
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of ``tentacle bag`` (returns the exit code)."""
+    args = _parser().parse_args(list(sys.argv[1:] if argv is None else argv))
+    try:
+        if args.command == "info":
+            print(format_info(args.bag))
+        elif args.command == "analyze":
+            from tentacle_bag.analysis import analyze_bag
+
+            rep = analyze_bag(args.bag, joint=args.joint)
+            if args.json:
+                print(json.dumps(rep.to_dict(), indent=2))
+            elif args.markdown:
+                print(rep.format_markdown())
+            else:
+                print(rep.format_table())
+        elif args.command == "plot":
+            from tentacle_bag.plots import plot_bags
+
+            for path in plot_bags(args.bags, args.out, args.joint):
+                print(path)
+        elif args.command == "repair":
+            from tentacle_bag.repair import repair_bag
+
+            print(repair_bag(args.bag, keep_original=not args.no_backup).format())
+    except BagError as exc:
+        print(f"tentacle bag {args.command}: {exc}", file=sys.stderr)
+        return 2
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

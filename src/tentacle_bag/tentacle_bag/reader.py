@@ -1,0 +1,215 @@
+"""Reading rosbag2 MCAP bags (ROS-free): topics, messages, metadata records.
+
+:class:`BagReader` opens a bag directory (its ``metadata.yaml`` names the storage files; without
+one, every ``*.mcap`` in it) or a single ``.mcap`` file, and reads the MCAP summary for topics,
+counts and times. A file without a summary (a recorder killed before it could finish) is refused
+with a pointer to ``tentacle bag repair``.
+"""
+from __future__ import annotations
+
+import json
+from collections.abc import Iterable, Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import IO, Any, NamedTuple
+
+from mcap.exceptions import McapError
+from mcap.reader import SeekingReader, make_reader
+
+from tentacle_bag import rosbag2
+from tentacle_bag.errors import BagError
+
+
+class RawMessage(NamedTuple):
+    """One message as stored: serialized CDR ``data``, times in ns."""
+
+    topic: str
+    type: str
+    log_time: int  #: when the recorder received it [ns since the epoch]
+    publish_time: int  #: as stored (our recorder: = log_time)
+    data: bytes
+
+
+@dataclass
+class TopicInfo:
+    """A topic of a bag."""
+
+    name: str
+    type: str
+    count: int = 0
+    offered_qos_profiles: list[dict[str, Any]] = field(default_factory=list)
+    type_hash: str = ""
+    channel_ids: list[tuple[int, int]] = field(default_factory=list)  #: (file index, channel)
+
+    @property
+    def qos_text(self) -> str:
+        return rosbag2.describe_qos(self.offered_qos_profiles)
+
+
+def resolve_storage_files(path: str | Path) -> tuple[Path | None, list[Path]]:
+    """``(bag_dir or None, [mcap files])`` for a bag directory or an ``.mcap`` file."""
+    p = Path(path)
+    if p.is_file():
+        return None, [p]
+    if not p.is_dir():
+        raise BagError(f"bag {str(p)!r}: no such file or directory")
+    meta = p / rosbag2.METADATA_FILE
+    files: list[Path] = []
+    if meta.is_file():
+        try:
+            info = rosbag2.read_metadata_file(p)
+            files = [p / f for f in info.get("relative_file_paths", [])]
+        except (OSError, ValueError) as exc:
+            raise BagError(f"bag {str(p)!r}: unreadable metadata.yaml ({exc})") from exc
+        # rosbag2 of older distros stored paths with the bag directory in front
+        files = [f if f.is_file() else p / f.name for f in files]
+    if not files:
+        files = sorted(p.glob("*.mcap"))
+    missing = [str(f) for f in files if not f.is_file()]
+    if missing:
+        raise BagError(f"bag {str(p)!r}: storage file(s) {missing} listed but missing")
+    if not files:
+        raise BagError(f"bag {str(p)!r}: no .mcap storage file in it")
+    return p, files
+
+
+class BagReader:
+    """An open bag. Use as a context manager, or call :meth:`close`."""
+
+    def __init__(self, path: str | Path) -> None:
+        self.path = Path(path)
+        self.bag_dir, self.files = resolve_storage_files(path)
+        self._streams: list[IO[bytes]] = []
+        self._readers: list[SeekingReader] = []
+        self.topics: dict[str, TopicInfo] = {}
+        self.schemas: list[tuple[str, str, bytes]] = []
+        self.start_ns = 2**63 - 1
+        self.end_ns = 0
+        self.message_count = 0
+        self.compression: set[str] = set()
+        try:
+            for i, f in enumerate(self.files):
+                stream = open(f, "rb")  # noqa: SIM115 - closed in close()
+                self._streams.append(stream)
+                self._open_one(i, f, stream)
+        except BaseException:
+            self.close()
+            raise
+        if self.message_count == 0:
+            self.start_ns = self.end_ns = 0
+
+    def _open_one(self, index: int, path: Path, stream: IO[bytes]) -> None:
+        try:
+            reader = make_reader(stream)
+            summary = reader.get_summary()
+        except (McapError, StopIteration, OSError, ValueError, EOFError) as exc:
+            raise BagError(
+                f"{path}: not a finished MCAP file ({type(exc).__name__}: {exc}); if the "
+                f"recorder was killed, run: tentacle bag repair {self.path}"
+            ) from exc
+        if summary is None or summary.statistics is None:
+            raise BagError(
+                f"{path}: MCAP file has no summary; run: tentacle bag repair {self.path}")
+        if not isinstance(reader, SeekingReader):  # pragma: no cover - files are seekable
+            raise BagError(f"{path}: not seekable")
+        self._readers.append(reader)
+        st = summary.statistics
+        if st.message_count:
+            self.start_ns = min(self.start_ns, st.message_start_time)
+            self.end_ns = max(self.end_ns, st.message_end_time)
+        self.message_count += st.message_count
+        for ci in summary.chunk_indexes:
+            self.compression.add(ci.compression or "none")
+        seen_schemas = {name for name, _, _ in self.schemas}
+        for sch in summary.schemas.values():
+            if sch.name not in seen_schemas:
+                self.schemas.append((sch.name, sch.encoding, bytes(sch.data)))
+                seen_schemas.add(sch.name)
+        for cid, ch in summary.channels.items():
+            sch = summary.schemas.get(ch.schema_id)
+            type_name = sch.name if sch is not None else ""
+            info = self.topics.get(ch.topic)
+            if info is None:
+                info = TopicInfo(
+                    ch.topic, type_name,
+                    offered_qos_profiles=rosbag2.parse_qos_profiles(
+                        ch.metadata.get("offered_qos_profiles", "")),
+                    type_hash=ch.metadata.get("topic_type_hash", ""),
+                )
+                self.topics[ch.topic] = info
+            info.count += st.channel_message_counts.get(cid, 0)
+            info.channel_ids.append((index, cid))
+
+    # --- content --------------------------------------------------------------------------------
+    @property
+    def duration_s(self) -> float:
+        return max(0, self.end_ns - self.start_ns) / 1e9
+
+    def metadata(self, name: str | None = None) -> list[tuple[str, dict[str, str]]]:
+        """MCAP metadata records ``(name, data)`` in file order (all, or those named ``name``)."""
+        out = []
+        for reader in self._readers:
+            for rec in reader.iter_metadata():
+                if name is None or rec.name == name:
+                    out.append((rec.name, dict(rec.metadata)))
+        return out
+
+    def messages(
+        self,
+        topics: Iterable[str] | None = None,
+        *,
+        log_time_order: bool = True,
+        start_ns: int | None = None,
+        end_ns: int | None = None,
+    ) -> Iterator[RawMessage]:
+        """Messages (of ``topics``, or all) in log-time order (per file)."""
+        wanted = None if topics is None else list(topics)
+        for reader in self._readers:
+            for schema, channel, msg in reader.iter_messages(
+                topics=wanted, log_time_order=log_time_order,
+                start_time=start_ns, end_time=end_ns,
+            ):
+                yield RawMessage(channel.topic, schema.name if schema else "", msg.log_time,
+                                 msg.publish_time, msg.data)
+
+    def count(self, topics: Iterable[str] | None = None) -> int:
+        """How many messages ``topics`` (or all) hold, from the summary."""
+        if topics is None:
+            return self.message_count
+        return sum(self.topics[t].count for t in topics if t in self.topics)
+
+    def decoder(self) -> Any:
+        """A :class:`tentacle_bag.cdr.Decoder` for this bag's types."""
+        from tentacle_bag.cdr import Decoder
+
+        return Decoder(self.schemas)
+
+    def json_metadata(self, name: str) -> list[dict[str, Any]]:
+        """Records named ``name`` with their JSON values decoded (non-JSON stays a string)."""
+        out = []
+        for _, data in self.metadata(name):
+            rec: dict[str, Any] = {}
+            for k, v in data.items():
+                try:
+                    rec[k] = json.loads(v)
+                except ValueError:
+                    rec[k] = v
+            out.append(rec)
+        return out
+
+    def close(self) -> None:
+        for s in self._streams:
+            s.close()
+        self._streams.clear()
+        self._readers.clear()
+
+    def __enter__(self) -> BagReader:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+def open_bag(path: str | Path) -> BagReader:
+    """Open a bag for reading (a directory or an ``.mcap`` file)."""
+    return BagReader(path)

@@ -1,0 +1,435 @@
+"""``tentacle_record``: record topics to a rosbag2 MCAP bag, without decoding, without loss.
+
+Parameters (all read-only once running):
+
+``output``              bag directory (must not exist or be empty); default ``bags/rec-<time>``
+``topics``              topics to record; relative names resolve in the node's namespace
+                        (default: the contract's ``RECORDED_TOPICS``, i.e. /tentacle/joint_states,
+                        cable_tension, motor_torque_cmd, setpoint, controller_state,
+                        sim/ground_truth and /diagnostics). ``/clock`` is not recorded by default:
+                        the sample stamps already carry simulated time, and a player makes its
+                        own /clock; add it to ``topics`` if you want it.
+``regex``               also record every topic whose full name matches this regex (fullmatch)
+``all_topics``          record every topic that has a publisher
+``queue_depth``         subscription history depth (keep-last), 1000 = 1 s at 1 kHz of slack
+``flush_interval``      [s] a chunk is written (and fsynced) at least this often: the most a
+                        SIGKILL or a power loss can lose
+``compression``         MCAP chunk compression: zstd, lz4 or none
+``discovery_interval``  [s] how often the graph is polled for new topics and nodes
+``record_config``       store the ``tentacle_config`` record (robot + every node's parameters)
+``fsync``               fsync at every flush
+
+How: the graph is polled for topics and publishers (late publishers are picked up). Each topic
+is subscribed *raw* (serialized CDR bytes, no decoding) with the publishers' offered
+reliability and durability (transient_local if they all offer it, so the latched setpoint is
+recorded). The callback only appends ``(channel, receive time, bytes)`` to a deque; a writer
+thread moves them into the MCAP file, cuts a chunk every ``flush_interval`` and rewrites
+``metadata.yaml`` every few seconds. Message log_time = publish_time = the receive time (wall
+clock, ns): the EventsExecutor of this rclpy build cannot hand a callback the message info with
+the publisher's source timestamp (rosbag2 also stores the receive time as log time).
+
+SIGINT/SIGTERM: ``run_node`` leaves the spin loop and calls :meth:`Recorder.close`, which takes
+whatever is still queued in the subscriptions' DDS caches, writes everything and finalises the
+bag. SIGKILL: at most ``flush_interval`` of data is lost; ``tentacle bag repair BAG`` rebuilds a
+finished MCAP and ``metadata.yaml`` from what is on disk.
+"""
+from __future__ import annotations
+
+import collections
+import importlib
+import re
+import sys
+import threading
+import time
+from collections.abc import Callable
+from datetime import datetime
+from pathlib import Path
+from typing import Any
+
+from rcl_interfaces.msg import ParameterDescriptor, ParameterEvent, ParameterType
+from rcl_interfaces.srv import GetParameters, ListParameters
+from rclpy.node import Node
+from rclpy.parameter import parameter_value_to_python
+from rclpy.qos import (
+    DurabilityPolicy,
+    HistoryPolicy,
+    QoSProfile,
+    ReliabilityPolicy,
+    qos_profile_parameter_events,
+)
+
+from tentacle_bag import config as cfg
+from tentacle_bag import rosbag2
+from tentacle_bag.errors import BagError
+from tentacle_bag.msgdefs import DefinitionNotFoundError, message_definition, split_type
+from tentacle_bag.writer import BagWriter
+from tentacle_msgs_py.names import DEFAULT_NAMESPACE, RECORDED_TOPICS
+from tentacle_msgs_py.ros_params import declare_robot_description, float_descriptor, int_descriptor
+from tentacle_msgs_py.runtime import run_node
+
+
+def default_output() -> str:
+    return str(Path("bags") / datetime.now().strftime("rec-%Y%m%d-%H%M%S"))
+
+
+def qos_to_dict(q: Any) -> dict[str, Any]:
+    """rclpy QoSProfile (as the graph reports a publisher's) -> version-8 profile dict."""
+    return rosbag2.qos_dict(
+        history=int(q.history), depth=int(q.depth), reliability=int(q.reliability),
+        durability=int(q.durability), deadline_ns=int(q.deadline.nanoseconds),
+        lifespan_ns=int(q.lifespan.nanoseconds), liveliness=int(q.liveliness),
+        liveliness_lease_duration_ns=int(q.liveliness_lease_duration.nanoseconds),
+        avoid_ros_namespace_conventions=bool(q.avoid_ros_namespace_conventions),
+    )
+
+
+def request_qos(offered: list[Any], depth: int) -> QoSProfile:
+    """The subscription QoS that connects to all ``offered`` publisher profiles (as rosbag2):
+    reliable if they all are, transient_local if they all are."""
+    reliable = all(q.reliability == ReliabilityPolicy.RELIABLE for q in offered)
+    latched = bool(offered) and all(
+        q.durability == DurabilityPolicy.TRANSIENT_LOCAL for q in offered)
+    return QoSProfile(
+        history=HistoryPolicy.KEEP_LAST, depth=depth,
+        reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
+        durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE,
+    )
+
+
+def message_class(type_name: str) -> Any:
+    """The rclpy message class of ``pkg/msg/Type``."""
+    pkg, kind, typ = split_type(type_name)
+    try:
+        return getattr(importlib.import_module(f"{pkg}.{kind}"), typ)
+    except (ImportError, AttributeError) as exc:
+        raise BagError(f"message type {type_name!r} is not installed ({exc})") from exc
+
+
+class WriterThread(threading.Thread):
+    """Moves queued messages into the bag; flushes a chunk every ``flush_interval`` s."""
+
+    def __init__(self, writer: BagWriter, queue: collections.deque[tuple[int, int, bytes]],
+                 flush_interval: float, metadata_interval: float = 5.0) -> None:
+        super().__init__(name="tentacle_record.writer", daemon=True)
+        self.writer = writer
+        self.queue = queue
+        self.flush_interval = flush_interval
+        self.metadata_interval = metadata_interval
+        self._stop_event = threading.Event()
+        self.error: BaseException | None = None
+        self.written = 0
+
+    def drain(self) -> int:
+        q = self.queue
+        items = []
+        pop = q.popleft
+        while True:
+            try:
+                items.append(pop())
+            except IndexError:
+                break
+        if items:
+            self.writer.write_many(items)
+            self.written += len(items)
+        return len(items)
+
+    def run(self) -> None:
+        try:
+            now = time.monotonic()
+            next_flush = now + self.flush_interval
+            next_meta = now + self.metadata_interval
+            while not self._stop_event.wait(0.05):
+                self.drain()
+                now = time.monotonic()
+                if now >= next_flush:
+                    self.writer.flush()
+                    next_flush = now + self.flush_interval
+                if now >= next_meta:
+                    self.writer.write_metadata_yaml()
+                    next_meta = now + self.metadata_interval
+            self.drain()
+        except BaseException as exc:  # noqa: BLE001 - reported by the node, which then stops
+            self.error = exc
+
+    def stop(self) -> None:
+        self._stop_event.set()
+        self.join(timeout=30.0)
+
+
+class ConfigCollector:
+    """Asks the nodes of a namespace for their parameters, follows /parameter_events, and
+    writes a ``tentacle_config`` record whenever the picture changed (debounced)."""
+
+    def __init__(self, node: Node, writer: BagWriter, namespace: str,
+                 own_params: Callable[[], dict[str, Any]], debounce: float = 1.0) -> None:
+        self.node = node
+        self.writer = writer
+        self.namespace = namespace.rstrip("/") or "/"
+        self.own_fqn = node.get_fully_qualified_name()
+        self.own_params = own_params
+        self.debounce = debounce
+        self.params: dict[str, dict[str, Any]] = {self.own_fqn: own_params()}
+        self._pending: set[str] = set()
+        self._tries: dict[str, int] = {}
+        self._clients: dict[str, tuple[Any, Any]] = {}
+        self._dirty = True
+        self._changed_at = time.monotonic()
+        self.records_written = 0
+        node.create_subscription(ParameterEvent, "/parameter_events", self._on_event,
+                                 qos_profile_parameter_events)
+
+    def _in_scope(self, name: str, ns: str) -> bool:
+        if name.startswith("_"):
+            return False
+        ns = ns.rstrip("/") or "/"
+        return ns == self.namespace or ns.startswith(self.namespace.rstrip("/") + "/")
+
+    def poll(self) -> None:
+        for name, ns in self.node.get_node_names_and_namespaces():
+            if not self._in_scope(name, ns):
+                continue
+            fqn = (ns.rstrip("/") + "/" + name) if ns != "/" else "/" + name
+            if fqn == self.own_fqn or fqn in self.params or fqn in self._pending:
+                continue
+            if self._tries.get(fqn, 0) >= 20:
+                continue
+            self._query(fqn)
+        if self._dirty and time.monotonic() - self._changed_at >= self.debounce:
+            self.write()
+
+    def _query(self, fqn: str) -> None:
+        if fqn not in self._clients:
+            self._clients[fqn] = (
+                self.node.create_client(ListParameters, f"{fqn}/list_parameters"),
+                self.node.create_client(GetParameters, f"{fqn}/get_parameters"),
+            )
+        lister, getter = self._clients[fqn]
+        if not (lister.service_is_ready() and getter.service_is_ready()):
+            self._tries[fqn] = self._tries.get(fqn, 0) + 1
+            return
+        self._pending.add(fqn)
+        fut = lister.call_async(ListParameters.Request(depth=0))
+
+        def on_list(f: Any) -> None:
+            try:
+                names = list(f.result().result.names)
+            except Exception as exc:  # noqa: BLE001 - a node that went away: try again later
+                self._failed(fqn, exc)
+                return
+            g = getter.call_async(GetParameters.Request(names=names))
+
+            def on_get(f2: Any) -> None:
+                try:
+                    values = f2.result().values
+                except Exception as exc:  # noqa: BLE001
+                    self._failed(fqn, exc)
+                    return
+                self.params[fqn] = {n: _py(v) for n, v in zip(names, values, strict=False)}
+                self._pending.discard(fqn)
+                self._touch()
+                self.node.get_logger().info(f"config: {len(names)} parameters of {fqn}")
+
+            g.add_done_callback(on_get)
+
+        fut.add_done_callback(on_list)
+
+    def _failed(self, fqn: str, exc: BaseException) -> None:
+        self._pending.discard(fqn)
+        self._tries[fqn] = self._tries.get(fqn, 0) + 1
+        self.node.get_logger().warning(f"config: parameters of {fqn} unavailable ({exc})")
+
+    def _on_event(self, ev: ParameterEvent) -> None:
+        fqn = ev.node
+        if fqn == self.own_fqn or fqn not in self.params:
+            return
+        p = self.params[fqn]
+        for par in list(ev.new_parameters) + list(ev.changed_parameters):
+            p[par.name] = _py(par.value)
+        for par in ev.deleted_parameters:
+            p.pop(par.name, None)
+        self._touch()
+
+    def _touch(self) -> None:
+        self._dirty = True
+        self._changed_at = time.monotonic()
+
+    def write(self) -> None:
+        prefer = next((f for f in sorted(self.params) if f.endswith("pdc_controller")
+                       and any(k.startswith("robot.") for k in self.params[f])), self.own_fqn)
+        self.writer.add_metadata(cfg.RECORD_NAME, cfg.make_record(
+            self.params, stamp_ns=time.time_ns(), robot_source=prefer))
+        self._dirty = False
+        self.records_written += 1
+
+    def close(self) -> None:
+        if self._dirty or self.records_written == 0:
+            self.write()
+
+
+def _py(v: Any) -> Any:
+    x = parameter_value_to_python(v)
+    return list(x) if isinstance(x, tuple) else x
+
+
+class Recorder(Node):
+    """The ``tentacle_record`` node (see the module docstring)."""
+
+    def __init__(self) -> None:
+        super().__init__("tentacle_record", namespace=DEFAULT_NAMESPACE)
+        ro = {"read_only": True}
+        output = self.declare_parameter(
+            "output", "", ParameterDescriptor(
+                description="bag directory ('' = bags/rec-<time>)", **ro)).value or default_output()
+        topics = self.declare_parameter(
+            "topics", list(RECORDED_TOPICS), ParameterDescriptor(
+                description="topics to record (relative names resolve in the namespace)",
+                type=ParameterType.PARAMETER_STRING_ARRAY, **ro)).value
+        regex = self.declare_parameter(
+            "regex", "", ParameterDescriptor(
+                description="also record topics whose full name matches this regex", **ro)).value
+        self.all_topics = bool(self.declare_parameter(
+            "all_topics", False, ParameterDescriptor(
+                description="record every topic that has a publisher", **ro)).value)
+        self.queue_depth = int(self.declare_parameter(
+            "queue_depth", 1000, int_descriptor("subscription keep-last depth", 1, 100000,
+                                                read_only=True)).value)
+        flush_interval = float(self.declare_parameter(
+            "flush_interval", 0.5, float_descriptor(
+                "[s] a chunk is written and fsynced at least this often", 0.05, 60.0,
+                read_only=True)).value)
+        compression = self.declare_parameter(
+            "compression", "zstd", ParameterDescriptor(
+                description="MCAP chunk compression: zstd, lz4 or none", **ro)).value
+        discovery = float(self.declare_parameter(
+            "discovery_interval", 0.5, float_descriptor(
+                "[s] graph polling period for new topics and nodes", 0.05, 60.0,
+                read_only=True)).value)
+        record_config = bool(self.declare_parameter(
+            "record_config", True, ParameterDescriptor(
+                description="store the tentacle_config record", **ro)).value)
+        fsync = bool(self.declare_parameter(
+            "fsync", True, ParameterDescriptor(description="fsync at every flush", **ro)).value)
+        self.robot = declare_robot_description(self)
+
+        try:
+            self.pattern = re.compile(regex) if regex else None
+        except re.error as exc:
+            raise BagError(f"regex {regex!r}: {exc}") from exc
+        self.wanted = {self.resolve_topic_name(t) for t in topics}
+        self.writer = BagWriter(output, compression=compression, fsync=fsync,
+                                custom_data={"recorder": "tentacle_record"})
+        self.queue: collections.deque[tuple[int, int, bytes]] = collections.deque()
+        self.worker = WriterThread(self.writer, self.queue, flush_interval)
+        self.worker.start()
+        self.subs: dict[str, Any] = {}
+        self._skipped: set[str] = set()
+        self._closed = False
+        self.config = (ConfigCollector(self, self.writer, self.get_namespace(),
+                                       self._own_params) if record_config else None)
+        self.get_logger().info(
+            f"recording to {self.writer.path}: {sorted(self.wanted)}"
+            + (f" + regex {regex!r}" if regex else "")
+            + (" + all topics" if self.all_topics else ""))
+        self._discover()
+        self.create_timer(discovery, self._discover)
+
+    def _own_params(self) -> dict[str, Any]:
+        names = self.list_parameters([], 0).names
+        return {p.name: p.value for p in self.get_parameters(names)}
+
+    def _selected(self, name: str) -> bool:
+        return (name in self.wanted or self.all_topics
+                or (self.pattern is not None and self.pattern.fullmatch(name) is not None))
+
+    def _discover(self) -> None:
+        if self._closed:
+            return
+        for name, types in self.get_topic_names_and_types():
+            if name in self.subs or name in self._skipped or not self._selected(name):
+                continue
+            infos = self.get_publishers_info_by_topic(name)
+            if not infos:
+                continue  # we need a publisher's offered QoS; ask again next time
+            self._subscribe(name, types, infos)
+        if self.config is not None:
+            self.config.poll()
+
+    def _subscribe(self, name: str, types: list[str], infos: list[Any]) -> None:
+        type_name = types[0]
+        if len(types) > 1:
+            self.get_logger().warning(f"{name} has several types {types}; recording {type_name}")
+        try:
+            definition = message_definition(type_name)
+            cls = message_class(type_name)
+        except (DefinitionNotFoundError, BagError) as exc:
+            self.get_logger().error(f"not recording {name}: {exc}")
+            self._skipped.add(name)
+            return
+        offered = [i.qos_profile for i in infos]
+        type_hash = str(getattr(infos[0], "topic_type_hash", "") or "") or definition.type_hash
+        topic = self.writer.add_topic(name, definition, [qos_to_dict(q) for q in offered],
+                                      type_hash=type_hash)
+        qos = request_qos(offered, self.queue_depth)
+        cid = topic.channel_id
+        append = self.queue.append
+        now = time.time_ns
+
+        def on_message(data: bytes) -> None:
+            append((cid, now(), data))
+
+        self.subs[name] = self.create_subscription(cls, name, on_message, qos, raw=True)
+        self.get_logger().info(
+            f"recording {name} ({type_name}, {qos.reliability.name.lower()} "
+            f"{qos.durability.name.lower()}, {len(infos)} publisher(s))")
+
+    def finished(self) -> bool:
+        """True if the writer thread died (disk full, ...): run_node then stops the node."""
+        if self.worker.error is not None:
+            self.get_logger().fatal(f"writing {self.writer.path} failed: {self.worker.error}")
+            return True
+        return False
+
+    def _take_remaining(self) -> int:
+        """Take what the subscriptions' DDS caches still hold (received, not yet dispatched)."""
+        n = 0
+        for name, sub in self.subs.items():
+            cid = self.writer.topics[name].channel_id
+            try:
+                with sub.handle:
+                    while True:
+                        got = sub.handle.take_message(sub.msg_type, True)
+                        if got is None:
+                            break
+                        self.queue.append((cid, time.time_ns(), got[0]))
+                        n += 1
+            except Exception as exc:  # noqa: BLE001 - context already gone: nothing to take
+                self.get_logger().debug(f"take on {name}: {exc}")
+        return n
+
+    def close(self) -> None:
+        """Finalise the bag: everything received is written (called by run_node)."""
+        if self._closed:
+            return
+        self._closed = True
+        late = self._take_remaining()
+        self.worker.stop()
+        if self.worker.is_alive():  # pragma: no cover - a writer stuck for 30 s
+            self.get_logger().error("writer thread did not stop; finishing anyway")
+        else:
+            self.worker.drain()
+        if self.config is not None:
+            self.config.close()
+        info = self.writer.close()
+        counts = ", ".join(f"{t['topic_metadata']['name']}={t['message_count']}"
+                           for t in info["topics_with_message_count"])
+        self.get_logger().info(
+            f"bag {self.writer.path} finalised: {info['message_count']} messages "
+            f"({late} taken at close) [{counts}]")
+
+
+def main(args: list[str] | None = None) -> None:
+    sys.exit(run_node(Recorder, args))
+
+
+if __name__ == "__main__":
+    main()

@@ -138,7 +138,8 @@ class NodeProcess:
         return self.proc.poll() is None
 
     def log(self) -> str:
-        self._log.flush()
+        if not self._log.closed:  # also readable after stop() (the launch fixture's failure tail)
+            self._log.flush()
         try:
             return self.log_path.read_text(errors="replace")
         except OSError:

@@ -143,6 +143,36 @@ def test_bad_commands_are_rejected_and_counted(launch, tmp_path, rclpy_context):
     assert rclpy.ok(context=rclpy_context)
 
 
+def test_lockstep_without_controller_advances_on_timeout(launch, tmp_path):
+    raw, diag, extra = (tmp_path / f"{n}.jsonl" for n in ("raw", "diag", "extra"))
+    launch([sys.executable, str(NODES / "sim_listener.py"), str(raw), str(diag), str(extra)],
+           name="listener")
+    sim = launch(["rod_sim", "--ros-args", "-p", "clock_mode:=lockstep", "-p",
+                  "lockstep_timeout:=0.01", "-p", "lockstep_peer_wait:=0.0", "-p",
+                  "backbone_rate:=100.0", "-p", "initial_angles_deg:=[0.0, 0.0, 10.0, 0.0]"],
+                 name="rod_sim")
+    assert wait_for(lambda: len(read_jsonl(raw)) >= 30, timeout=60), sim.tail()
+    assert wait_for(lambda: any(int(d["lockstep_timeouts"]) > 0 for d in read_jsonl(diag)),
+                    timeout=30), sim.tail()
+    d = read_jsonl(diag)[-1]
+    assert d["clock_mode"] == "lockstep" and d["level"] == 1  # WARN: it says so
+    assert "no command answered sample" in sim.log()
+    stamps = [m["stamp"] for m in read_jsonl(raw)]
+    assert all(s % 1_000_000 == 0 for s in stamps) and stamps == sorted(stamps)
+    ex = read_jsonl(extra)
+    clocks = [e["stamp"] for e in ex if e["topic"] == "clock"]
+    assert clocks and set(clocks) <= {k * 1_000_000 for k in range(10**6)}
+    bb = [e for e in ex if e["topic"] == "backbone"]
+    assert bb and bb[-1]["n_points"] == 30 and bb[-1]["type"] == 4  # LINE_STRIP
+    # released at 0 A from the static start shape (tip at y(L) = theta L / 2 for a tip moment):
+    # the rod vibrates in the y plane within that amplitude, the z plane stays straight
+    y_static = math.radians(10.0) * 0.5 / 2
+    assert all(b["tip"][0] == pytest.approx(0.5) and b["tip"][2] == 0.0 for b in bb)
+    assert all(abs(b["tip"][1]) <= y_static * 1.001 for b in bb)
+    assert len({round(b["tip"][1], 9) for b in bb}) > 1
+    assert sim.stop() == 0
+
+
 def test_bad_parameter_exits_with_code_2(launch):
     sim = launch(["rod_sim", "--ros-args", "-p", "clock_mode:=warp"], name="rod_sim")
     assert sim.wait(60) == 2, sim.tail()

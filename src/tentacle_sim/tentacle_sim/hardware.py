@@ -167,9 +167,13 @@ class SimulatedHardware:
     def decode_angle(self, encoder_counts: ArrayLike) -> NDArray[np.float64]:
         """Encoder counts -> backbone angle [rad] through the transmission ``th_m = T y'(s)``."""
         trans = np.array([a.transmission for a in self.robot.actuators])
-        return np.asarray(encoder_counts, dtype=np.float64) / self._cpr_over_2pi / trans
+        ang: NDArray[np.float64] = np.asarray(encoder_counts, dtype=np.float64) / (
+            self._cpr_over_2pi * trans
+        )
+        return ang
 
     def decode_tension(self, load_cell_counts: ArrayLike) -> NDArray[np.float64]:
         """Load-cell counts -> tension [N] with the known tare offsets."""
         c = np.asarray(load_cell_counts, dtype=np.float64) - self.load_cell_offsets
-        return c / self._cpn
+        f: NDArray[np.float64] = c / self._cpn
+        return f

@@ -126,7 +126,8 @@ def modal_damping_matrix(K: F64, M: F64, zeta: float) -> F64:
     w = np.sqrt(np.clip(w2, 0.0, None))
     Mphi = M @ phi
     C = Mphi @ np.diag(2.0 * zeta * w) @ Mphi.T
-    return 0.5 * (C + C.T)
+    out: F64 = 0.5 * (C + C.T)
+    return out
 
 
 @dataclass(frozen=True)
@@ -190,13 +191,14 @@ class RodModel:
         self._mid_node = int(round(mid_node))
         self._planes = tuple(self._build_plane(p) for p in PLANES)
         self._ss = self._build_state_space()
-        self._nx = self._ss.A.shape[0]
+        self._nx = int(self._ss.A.shape[0])
         self._build_discrete()
         self._k = 0
         # stepping storage. Twin planes (same actuators in y and z): one (nxp+2, 2) array whose
         # columns are the y and z planes' [x; tau_mid; tau_tip]; in C order its input rows are
         # (mid_y, mid_z, tip_y, tip_z) contiguous and its output rows come out in the canonical
         # 22-vector order. Otherwise one flat [x; tau] vector and a block-diagonal matrix.
+        self._xu: F64
         if self._twin:
             self._xu = np.zeros((self._nxp + 2, 2))
             flat = self._xu.reshape(-1)
@@ -569,7 +571,8 @@ class RodModel:
         ang = ss.C[0:4] @ x
         rate = ss.C[4:8] @ x
         plane = np.array([PLANES.index(JOINT_PLANE[j]) for j in JOINTS])
-        return rod[plane] + 0.5 * kp * (ang - sp) ** 2 + 0.5 * je * rate**2
+        V: F64 = rod[plane] + 0.5 * kp * (ang - sp) ** 2 + 0.5 * je * rate**2
+        return V
 
     # --- analysis ----------------------------------------------------------------------------
     def natural_frequencies(self, plane: str = "y") -> F64:
@@ -578,13 +581,15 @@ class RodModel:
         pl = self._planes[PLANES.index(plane)]
         w2 = scipy.linalg.eigh(pl.K, pl.M, eigvals_only=True)
         w2 = w2[w2 > 1e-9 * max(1.0, float(np.max(np.abs(w2))))]
-        return np.sqrt(np.sort(w2)) / (2 * math.pi)
+        f: F64 = np.sqrt(np.sort(w2)) / (2 * math.pi)
+        return f
 
 
 def cantilever_root_frequencies(robot: RobotDescription, roots: ArrayLike) -> F64:
     """``f_n = l_n^2 / (2 pi L^2) sqrt(EI / rhoA)`` [Hz] for dimensionless roots l_n = beta L."""
     L = robot.rod.length
     lam = np.asarray(roots, dtype=np.float64)
-    return lam**2 / (2 * math.pi * L**2) * math.sqrt(
+    f: F64 = lam**2 / (2 * math.pi * L**2) * math.sqrt(
         robot.rod.bending_stiffness / robot.rod.mass_per_length
     )
+    return f

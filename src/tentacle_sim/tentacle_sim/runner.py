@@ -47,7 +47,7 @@ class SimulationResult:
         """Column of joint ``name``."""
         if name not in JOINTS:
             raise ContractError(f"unknown joint {name!r} (known: {', '.join(JOINTS)})")
-        return JOINTS.index(name)
+        return int(JOINTS.index(name))
 
 
 class PDCLaw:
@@ -163,7 +163,7 @@ def run_closed_loop(
                 f"controller at t = {t - delay_samples * dt:.6f} s: {exc} (expected 4 finite "
                 "torques [N m])"
             ) from None
-    t_arr = t0 + dt * np.arange(n)
+    t_arr: F64 = t0 + dt * np.arange(n, dtype=np.float64)
     if MEAS is None:
         m_ang, m_rate, m_ten = Y[:, 0:4], Y[:, 4:8], Y[:, 16:20]
     else:

@@ -119,8 +119,10 @@ def _char_root(robot: RobotDescription, law: PDCLaw, f0: float, z0: float) -> co
     def f(s: complex) -> complex:
         l = (-rhoA * L**4 * s * s / EI) ** 0.25
         Z = Jeff * s * s + Kd * s + Kp
-        return (1 + cmath.cos(l) * cmath.cosh(l)
-                + Z * L / (EI * l) * (cmath.sin(l) * cmath.cosh(l) + cmath.cos(l) * cmath.sinh(l)))
+        return complex(
+            1 + cmath.cos(l) * cmath.cosh(l)
+            + Z * L / (EI * l) * (cmath.sin(l) * cmath.cosh(l) + cmath.cos(l) * cmath.sinh(l))
+        )
 
     w = 2 * math.pi * f0
     v = fsolve(lambda p: [f(complex(*p)).real, f(complex(*p)).imag],
@@ -202,9 +204,9 @@ def report_rows() -> list[str]:
     two = RobotDescription(cabled_stations=("mid", "tip"))
     m2 = RodModel(two, damping_ratio=0.0)
     A2 = pdc_closed_loop(m2, PDCLaw([0, 0, 0.38, 0], [0, 0, 0.04, 0], 0.0))[0]
-    w, V = np.linalg.eig(A2)
+    w2, V2 = np.linalg.eig(A2)
     n_y = m2.n_states // 2
-    s2 = min((e for e, v in zip(w, V.T, strict=True)
+    s2 = min((e for e, v in zip(w2, V2.T, strict=True)
               if e.imag > 1e-6 and np.linalg.norm(v[:n_y]) > np.linalg.norm(v[n_y:])), key=abs)
     out.append(f"two-section (mid cables attached, mid motor unpowered, tip PDC kc=0): first "
                f"mode |s|/2pi = {abs(s2) / (2 * math.pi):.3f} Hz, zeta {-s2.real / abs(s2):.3f} "

@@ -1,0 +1,77 @@
+"""Test node: records one joint of rod_sim's sim/ground_truth (true angle, rate, tension per
+sample), the setpoints, and the commands' arrival, to an .npz file (argv[1]) when it is stopped.
+
+    controller_recorder.py OUT.npz JOINT [--ros-args ...]
+
+Arrays in the file: ``stamp`` [ns], ``angle`` [rad], ``rate`` [rad/s], ``tension`` [N] (one row
+per ground-truth sample), ``sp_stamp`` [ns], ``sp_value`` [rad] (setpoints heard for JOINT),
+``cmd_stamp`` [ns], ``cmd_effort`` [N m] (motor_torque_cmd for JOINT), ``js_recv`` and
+``cmd_recv`` (monotonic receive times [ns] of joint_states and motor_torque_cmd, keyed by
+``js_recv_stamp`` / ``cmd_stamp``) for the sample-to-command latency.
+"""
+from __future__ import annotations
+
+import sys
+import time
+
+import numpy as np
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+
+from tentacle_msgs_py import DEFAULT_NAMESPACE, JOINTS
+from tentacle_msgs_py.convert import time_to_ns
+from tentacle_msgs_py.names import JOINT_STATES, MOTOR_TORQUE_CMD, SETPOINT, SIM_GROUND_TRUTH
+from tentacle_msgs_py.qos import SAMPLE_QOS, SETPOINT_QOS, STATE_QOS
+from tentacle_msgs_py.runtime import run_node
+
+
+class Recorder(Node):
+    def __init__(self, path: str, joint: str) -> None:
+        super().__init__("controller_recorder", namespace=DEFAULT_NAMESPACE)
+        self.path = path
+        self.joint = joint
+        self.i = JOINTS.index(joint)
+        self.rows: list[tuple[int, float, float, float]] = []
+        self.sp: list[tuple[int, float]] = []
+        self.cmd: list[tuple[int, float, int]] = []
+        self.js: list[tuple[int, int]] = []
+        self.create_subscription(JointState, SIM_GROUND_TRUTH, self.on_truth, STATE_QOS)
+        self.create_subscription(JointState, SETPOINT, self.on_setpoint, SETPOINT_QOS)
+        self.create_subscription(JointState, MOTOR_TORQUE_CMD, self.on_cmd, SAMPLE_QOS)
+        self.create_subscription(JointState, JOINT_STATES, self.on_js, SAMPLE_QOS)
+
+    def on_truth(self, msg: JointState) -> None:
+        i = self.i  # ground truth always carries the four joints in JOINTS order
+        self.rows.append((time_to_ns(msg.header.stamp), msg.position[i], msg.velocity[i],
+                          msg.effort[i]))
+
+    def on_setpoint(self, msg: JointState) -> None:
+        if self.joint in msg.name:
+            self.sp.append((time_to_ns(msg.header.stamp),
+                            msg.position[list(msg.name).index(self.joint)]))
+
+    def on_cmd(self, msg: JointState) -> None:
+        now = time.monotonic_ns()
+        if self.joint in msg.name:
+            self.cmd.append((time_to_ns(msg.header.stamp),
+                             msg.effort[list(msg.name).index(self.joint)], now))
+
+    def on_js(self, msg: JointState) -> None:
+        self.js.append((time_to_ns(msg.header.stamp), time.monotonic_ns()))
+
+    def close(self) -> None:
+        r = np.array(self.rows, dtype=np.float64).reshape(-1, 4)
+        sp = np.array(self.sp, dtype=np.float64).reshape(-1, 2)
+        cmd = np.array(self.cmd, dtype=np.float64).reshape(-1, 3)
+        js = np.array(self.js, dtype=np.int64).reshape(-1, 2)
+        np.savez(self.path, stamp=r[:, 0].astype(np.int64), angle=r[:, 1], rate=r[:, 2],
+                 tension=r[:, 3], sp_stamp=sp[:, 0].astype(np.int64), sp_value=sp[:, 1],
+                 cmd_stamp=cmd[:, 0].astype(np.int64), cmd_effort=cmd[:, 1],
+                 cmd_recv=cmd[:, 2].astype(np.int64), js_recv_stamp=js[:, 0],
+                 js_recv=js[:, 1])
+        self.get_logger().info(f"wrote {len(self.rows)} samples to {self.path}")
+
+
+if __name__ == "__main__":
+    out, joint = sys.argv[1], sys.argv[2]
+    sys.exit(run_node(lambda: Recorder(out, joint), sys.argv[3:]))

@@ -119,10 +119,13 @@ def main() -> None:
     speed, ang = bench_offline(a.duration, a.repeats)
     print(f"  exact ZOH (expm)     : {speed:8.1f} x real time  ({1e6 / (speed * 1000):.2f} us "
           "per sample, model + controller + recording)")
-    ivp_speed, ivp_ang = bench_solve_ivp(a.ivp_duration, rtol=1e-6, atol=1e-9)
+    ivp_speed, ivp_ang = max(
+        (bench_solve_ivp(a.ivp_duration, rtol=1e-6, atol=1e-9) for _ in range(2)),
+        key=lambda r: r[0],
+    )
     n = ivp_ang.shape[0]
     dev = float(np.abs(ivp_ang - ang[:n]).max())
-    print(f"  solve_ivp RK45 (rtol 1e-6, atol 1e-9) per sample, {a.ivp_duration:g} s: "
+    print(f"  solve_ivp RK45 (rtol 1e-6, atol 1e-9) per sample, {a.ivp_duration:g} s, best of 2: "
           f"{ivp_speed:8.3f} x real time")
     print(f"  ratio expm / solve_ivp: {speed / ivp_speed:.0f}x faster; "
           f"max |angle difference| {dev:.2e} rad over {a.ivp_duration:g} s")

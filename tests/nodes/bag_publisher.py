@@ -10,11 +10,14 @@ transient_local) is published once at start with position 0.0 for tip_y and then
 sent is written as a JSON line ``{"topic", "k", "stamp", "wall", "position"}`` (wall = time.time_ns
 just after publish); ``--summary`` gets the counts per topic at exit (and every second).
 Publishing runs in a thread on absolute deadlines (it catches up after a stall, never skips).
+SIGUSR1 stops the publishing (the node stays up, so nothing sent is in doubt; with ``--linger``
+it stays until SIGINT, else it exits).
 """
 from __future__ import annotations
 
 import argparse
 import json
+import signal
 import sys
 import threading
 import time
@@ -44,6 +47,7 @@ class Publisher(Node):
         self.stop_flag = threading.Event()
         self.sp_value = 0.0
         self._publish_setpoint()
+        signal.signal(signal.SIGUSR1, lambda *_: self.stop_flag.set())
         self.thread = threading.Thread(target=self._run, daemon=True)
         self.thread.start()
         self.create_timer(1.0, self._write_summary)

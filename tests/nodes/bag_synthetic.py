@@ -47,6 +47,30 @@ def second_order_step(t: np.ndarray, zeta: float, wn: float) -> np.ndarray:
     return np.where(t < 0, 0.0, y)
 
 
+def step_metrics_exact(zeta: float, wn: float, band: float = 0.02) -> dict[str, float]:
+    """Rise time (10-90 %), overshoot [%], peak time and ``band`` settling time of
+    :func:`second_order_step`, from the closed form (overshoot, peak time) and root finding on it
+    (the 10/90 % crossings, the last exit from the band)."""
+    from scipy.optimize import brentq
+
+    def f(t: float) -> float:
+        return float(second_order_step(np.array([t]), zeta, wn)[0])
+
+    wd = wn * math.sqrt(1 - zeta ** 2)
+    tp = math.pi / wd
+    t10 = brentq(lambda t: f(t) - 0.1, 1e-9, tp)
+    t90 = brentq(lambda t: f(t) - 0.9, 1e-9, tp)
+    # |y - 1| is bounded by the envelope; search back from where the envelope is in the band
+    t_env = -math.log(band * math.sqrt(1 - zeta ** 2)) / (zeta * wn)
+    grid = np.linspace(0.0, t_env, 200001)
+    err = np.abs(second_order_step(grid, zeta, wn) - 1) - band
+    i = int(np.flatnonzero(err > 0)[-1])
+    ts = brentq(lambda t: abs(f(t) - 1) - band, grid[i], grid[i + 1])
+    return {"rise": t90 - t10,
+            "overshoot": 100 * math.exp(-math.pi * zeta / math.sqrt(1 - zeta ** 2)),
+            "peak": tp, "settling": ts}
+
+
 @dataclass
 class Truth:
     """What the analysis of the synthetic bag must find."""

@@ -11,6 +11,8 @@ Parameters:
 ``clock``         publish /clock (rosgraph_msgs/Clock) with the bag's time (log time)
 ``clock_rate``    [Hz] /clock publishing rate; 0 = one /clock per message
 ``delay``         [s] wait this long after creating the publishers, so subscribers can match
+``wait_for_subscribers``  before the delay, wait (up to 60 s) until each topic has this many
+                  subscribers (0: do not wait)
 
 Messages are published *raw*: the stored CDR bytes go to ``publish(bytes)`` on a publisher of
 the recorded type, with the recorded QoS (reliability, durability; keep-last depth of the
@@ -39,7 +41,7 @@ from tentacle_bag.record_node import message_class
 from tentacle_bag.rosbag2 import DURABILITY, HISTORY, RELIABILITY
 from tentacle_msgs_py.names import CLOCK, DEFAULT_NAMESPACE
 from tentacle_msgs_py.qos import CLOCK_QOS
-from tentacle_msgs_py.ros_params import float_descriptor
+from tentacle_msgs_py.ros_params import float_descriptor, int_descriptor
 from tentacle_msgs_py.runtime import run_node
 
 
@@ -90,6 +92,10 @@ class Player(Node):
         self.delay = float(self.declare_parameter(
             "delay", 1.0, float_descriptor("[s] wait before playing", 0.0, 3600.0,
                                            read_only=True)).value)
+        self.wait_for_subscribers = int(self.declare_parameter(
+            "wait_for_subscribers", 0, int_descriptor(
+                "before the delay, wait (up to 60 s) until every topic has this many "
+                "subscribers", 0, 1000, read_only=True)).value)
         if not bag:
             raise BagError("parameter 'bag' is required: -p bag:=<bag directory>")
         self.reader = BagReader(bag)
@@ -180,6 +186,15 @@ class Player(Node):
 
     def _run(self) -> None:
         try:
+            if self.wait_for_subscribers > 0:
+                deadline = time.monotonic() + 60.0
+                while any(p.get_subscription_count() < self.wait_for_subscribers
+                          for p in self.pubs.values()):
+                    if time.monotonic() > deadline:
+                        self.get_logger().warning("wait_for_subscribers: gave up after 60 s")
+                        break
+                    if self._stop.wait(0.05):
+                        return
             if not self._sleep_until(time.monotonic() + self.delay):
                 return
             while self._play_once() and self.loop:

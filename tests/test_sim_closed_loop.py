@@ -216,3 +216,24 @@ def test_runner_with_noisy_hardware_and_bad_controller():
         run_closed_loop(RodModel(robot), lambda t, a, r, f: np.full(4, np.nan), 0.01)
     with pytest.raises(ContractError, match="controller"):
         run_closed_loop(RodModel(robot), lambda t, a, r, f: np.zeros(3), 0.01)
+
+
+def test_runner_sampling_and_delay():
+    # row k holds sample k and the command that answered it; with delay_samples=d the command
+    # computed at sample k is applied over [k+d, k+d+1]
+    robot = RobotDescription()
+    seen = []
+
+    def ctrl(t, angle, rate, tension):
+        seen.append(t)
+        return np.array([0.0, 0.0, 0.01 if t >= 0.0045 else 0.0, 0.0])
+
+    res = run_closed_loop(RodModel(robot), ctrl, 0.01)
+    assert_allclose(res.t, np.arange(10) * 1e-3, atol=1e-15)
+    assert_allclose(seen, res.t)
+    k_on = 5
+    assert np.all(res.tau[:k_on, TIP_Y] == 0) and np.all(res.tau[k_on:, TIP_Y] == 0.01)
+    assert np.all(res.angle[: k_on + 1, TIP_Y] == 0) and res.angle[k_on + 1, TIP_Y] > 0
+    res2 = run_closed_loop(RodModel(robot), ctrl, 0.01, delay_samples=2)
+    assert np.all(res2.tau[: k_on + 2, TIP_Y] == 0) and np.all(res2.tau[k_on + 2:, TIP_Y] == 0.01)
+    assert_allclose(res2.angle[2:, TIP_Y], res.angle[:-2, TIP_Y], atol=1e-15)

@@ -147,7 +147,7 @@ def run_closed_loop(
             except (TypeError, ValueError) as exc:
                 raise ContractError(f"controller at t = {t:.6f} s returned {tau!r}") from exc
         if delay_samples:
-            pending.append(tau)
+            pending.append(tau.copy())  # the controller may reuse its buffer
             tau = pending.pop(0)
         try:
             if hw is None:

@@ -141,6 +141,11 @@ class DriverCore:
         self._window = Window(0)
         self._last_status = 0
         self.watchdog_active = False  #: every held command has expired (or none was given)
+        #: (sample stamp, joints) of the latest watchdog expiry, for the node's log
+        self.last_expired: tuple[int, list[str]] | None = None
+        self.last_trip_ns = -1  #: node time of the latest watchdog expiry [ns]
+        self.last_trip_joints: list[str] = []
+        self.last_command_ns = -1  #: node time of the latest accepted command [ns]
 
     # --- samples -----------------------------------------------------------------------------
     def on_sample(self, raw: RawSample, now_ns: int, wall_ns: int) -> SampleResult:
@@ -167,10 +172,14 @@ class DriverCore:
             if reason is None and raw.status & Status.LOAD_CELL_SATURATED:
                 reason = "tension limit: device reports a saturated load cell"
             if reason is not None:
-                self._latch(reason)
+                self.latch(reason)
                 fault = reason
 
-        self.gate.expire(now_ns)
+        expired = self.gate.expire(now_ns)
+        if expired:
+            self.last_expired = (raw.stamp_ns, expired)
+            self.last_trip_ns = now_ns
+            self.last_trip_joints = expired
         answer = None
         if self.forced_zero_reason() is not None:
             answer = self._command(raw.stamp_ns, np.zeros(len(self.joints)), enable=False)
@@ -209,6 +218,7 @@ class DriverCore:
             self.gate.submit(names, efforts, now_ns)
         except CommandRejected as exc:
             return self._command(stamp_ns, np.zeros(len(self.joints)), enable=False), str(exc)
+        self.last_command_ns = now_ns
         t0 = self._sample_wall.get(stamp_ns)
         if t0 is not None:
             self._window.latencies_ns.append(wall_ns - t0)
@@ -227,7 +237,8 @@ class DriverCore:
         return RawCommand(stamp_ns, currents, enable)
 
     # --- enable, latch, tare, link -----------------------------------------------------------
-    def _latch(self, reason: str) -> None:
+    def latch(self, reason: str) -> None:
+        """Disable, drop every held command, and latch ``reason`` until ~/enable."""
         self.latched_reason = reason
         self.enabled = False
         self.gate.drop()
@@ -311,6 +322,9 @@ class DriverCore:
             "saturations": str(g.saturations),
             "watchdog_trips": str(g.watchdog_trips),
             "watchdog_active": str(self.watchdog_active),
+            "last_command_ns": str(self.last_command_ns),
+            "last_watchdog_trip_ns": str(self.last_trip_ns),
+            "last_watchdog_trip_joints": ", ".join(self.last_trip_joints),
             "tare_count": str(self.tare_count),
             "tare_pending": str(self.tare_pending),
             "tare_offsets_counts": ", ".join(f"{v:.1f}" for v in self.tare_offsets),

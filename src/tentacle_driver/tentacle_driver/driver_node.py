@@ -22,7 +22,7 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_srvs.srv import SetBool, Trigger
 
-from tentacle_driver.backends.base import Backend, RawCommand, RawSample
+from tentacle_driver.backends.base import Backend, RawSample, zero_command
 from tentacle_driver.calibration import DEFAULT_VELOCITY_CUTOFF
 from tentacle_driver.core import DriverConfig, DriverCore, Throttle
 from tentacle_msgs_py.convert import arrays_to_joint_state, time_to_ns
@@ -139,6 +139,9 @@ class DriverNode(Node):
         self._lock = threading.Lock()
         self._wall = Clock(clock_type=ClockType.STEADY_TIME)
         self._reject_log = Throttle(1.0)
+        self._internal_log = Throttle(1.0)
+        self._watchdog_log = Throttle(1.0)
+        self._latest_stamp = 0
 
         self._js_pub = self.create_publisher(JointState, JOINT_STATES, SAMPLE_QOS)
         self._ft_pub = self.create_publisher(JointState, CABLE_TENSION, SAMPLE_QOS)
@@ -155,7 +158,7 @@ class DriverNode(Node):
             from tentacle_driver.backends.serial_port import SerialBackend
 
             self.backend = SerialBackend(
-                str(port), int(baud), now_ns=self._now_ns, reconnect_period=float(reconnect),
+                str(port), int(baud), now_ns=self._clock_ns, reconnect_period=float(reconnect),
                 log=lambda m: self.get_logger().info(m))
             # no link until the first frame arrives: zero output until then
             self.core.set_link(False, f"waiting for {port}")
@@ -166,7 +169,6 @@ class DriverNode(Node):
         self.create_service(SetBool, "~/enable", self._on_enable)
         self.create_service(Trigger, "~/tare", self._on_tare)
         self.create_timer(float(diag_period), self._publish_diagnostics, clock=self._wall)
-        self._tare_logged = 0
         self.backend.open(self._on_sample, self._on_link)
         self.get_logger().info(
             f"{backend} backend, joints {list(self.joints)}, "
@@ -176,15 +178,45 @@ class DriverNode(Node):
             f"tare_on_start {config.tare_on_start} ({config.tare_samples} samples)")
 
     # --- clocks ------------------------------------------------------------------------------
-    def _now_ns(self) -> int:
+    def _clock_ns(self) -> int:
         return int(self.get_clock().now().nanoseconds)
+
+    def _now_ns(self) -> int:
+        """The watchdog's time: the node clock, but never before the latest sample's stamp.
+
+        Under use_sim_time the sample can be handled before the /clock message that announced
+        it; taking the later of the two keeps the watchdog exact to one sample.
+        """
+        return max(self._clock_ns(), self._latest_stamp)
 
     def _wall_ns(self) -> int:
         return time.monotonic_ns()
 
     # --- hot path ----------------------------------------------------------------------------
-    def _on_sample(self, raw: RawSample) -> None:
+    def _fail_safe(self, where: str, exc: BaseException) -> None:
+        """An unexpected error in a callback: latch with zero current instead of dying."""
+        reason = f"internal error in {where}: {exc!r}"
         with self._lock:
+            if not self.core.latched_reason:
+                self.core.latch(reason)
+            stamp = self.core.last_sample.stamp_ns if self.core.last_sample else 0
+        try:
+            self.backend.write(zero_command(stamp))
+        except Exception:  # noqa: BLE001 - backends do not raise; belt and braces
+            pass
+        if self._internal_log.ready(self._wall_ns()):
+            self.get_logger().error(f"disabled and latched: {reason}")
+
+    def _on_sample(self, raw: RawSample) -> None:
+        try:
+            self._handle_sample(raw)
+        except Exception as exc:  # noqa: BLE001 - see _fail_safe
+            self._fail_safe("sample handling", exc)
+
+    def _handle_sample(self, raw: RawSample) -> None:
+        with self._lock:
+            was_pending = self.core.tare_pending
+            self._latest_stamp = raw.stamp_ns
             r = self.core.on_sample(raw, self._now_ns(), self._wall_ns())
             if r.answer is not None:
                 self.backend.write(r.answer)
@@ -194,18 +226,29 @@ class DriverNode(Node):
                                        msg=self._ft_msg)
             self._js_pub.publish(js)
             self._ft_pub.publish(ft)
-            tare_done = self.core.tare_count != self._tare_logged
-            self._tare_logged = self.core.tare_count
+            tare_done = was_pending and not self.core.tare_pending
+            expired, self.core.last_expired = self.core.last_expired, None
         if r.fault is not None:
             self.get_logger().error(f"disabled and latched: {r.fault}; zero current until "
                                     "~/enable is called")
             self._publish_diagnostics()
+        if expired is not None and self._watchdog_log.ready(self._wall_ns()):
+            self.get_logger().warning(
+                f"watchdog: no valid command for {', '.join(expired[1])} within "
+                f"{self.core.config.command_timeout} s (sample {expired[0] * 1e-9:.3f} s): "
+                "zero torque until commands resume")
         if tare_done:
             offs = ", ".join(f"{j} {v:.1f}" for j, v in zip(self.joints, self.core.tare_offsets,
                                                             strict=True))
             self.get_logger().info(f"start-up tare done: offsets [counts] {offs}")
 
     def _on_command(self, msg: JointState) -> None:
+        try:
+            self._handle_command(msg)
+        except Exception as exc:  # noqa: BLE001 - see _fail_safe
+            self._fail_safe("command handling", exc)
+
+    def _handle_command(self, msg: JointState) -> None:
         stamp = time_to_ns(msg.header.stamp)
         with self._lock:
             cmd, reason = self.core.on_command(
@@ -231,17 +274,21 @@ class DriverNode(Node):
             resp.success, resp.message = self.core.set_enabled(bool(req.data))
             if not req.data:
                 stamp = self.core.last_sample.stamp_ns if self.core.last_sample else 0
-                self.backend.write(RawCommand(stamp, self.core.last_currents * 0.0, False))
-        log = self.get_logger().info if resp.success else self.get_logger().warning
-        log(f"~/enable {bool(req.data)}: {resp.message}")
+                self.backend.write(zero_command(stamp))
+        if resp.success:
+            self.get_logger().info(f"~/enable {bool(req.data)}: {resp.message}")
+        else:
+            self.get_logger().warning(f"~/enable {bool(req.data)} refused: {resp.message}")
         self._publish_diagnostics()
         return resp
 
     def _on_tare(self, _req: Trigger.Request, resp: Trigger.Response) -> Trigger.Response:
         with self._lock:
             resp.success, resp.message = self.core.tare()
-        log = self.get_logger().info if resp.success else self.get_logger().warning
-        log(f"~/tare: {resp.message}")
+        if resp.success:
+            self.get_logger().info(f"~/tare: {resp.message}")
+        else:
+            self.get_logger().warning(f"~/tare refused: {resp.message}")
         return resp
 
     # --- diagnostics -------------------------------------------------------------------------

@@ -7,7 +7,8 @@ Times are integer nanoseconds on the node clock (simulated time under ``use_sim_
   every held command dropped, so that sample gets zero torque), saturates each torque to its
   joint's limit (counted), and holds each joint's latest valid torque until its own watchdog
   expires (``command_timeout`` without a valid command naming it -> zero, one trip counted per
-  expiry; a valid command naming it again recovers). A joint never commanded stays at zero.
+  expiry; a valid command naming it again recovers; a clock that jumps back by more than the
+  timeout expires it too). A joint never commanded stays at zero.
 * :class:`LimitMonitor` checks each sample: ``|y'| > max_angle`` or ``|F| >= max_tension``
   (a saturated load cell reads its range, so reaching the limit counts) returns the reason;
   the driver then disables and latches until ``~/enable`` is called.
@@ -130,7 +131,9 @@ class CommandGate:
 
     def expire(self, now_ns: int) -> list[str]:
         """Apply the watchdog at ``now_ns``; returns the joints that expired just now."""
-        stale = self._held & ((now_ns - self._last_ns) > self.timeout_ns)
+        age = now_ns - self._last_ns
+        # a clock that jumped back (a restarted simulation) makes every held command stale too
+        stale = self._held & ((age > self.timeout_ns) | (age < -self.timeout_ns))
         if not stale.any():
             return []
         self._held[stale] = False

@@ -85,12 +85,12 @@ def test_setpoint_cli_delivers_latched_and_times_out(launch, rclpy_context):
     # nobody listening: exit 1 after the timeout, saying why
     alone = launch(["tentacle", "setpoint", "tip_y=10", "--timeout", "1"], name="cli_alone")
     assert alone.wait(60) == 1, alone.tail()
-    assert "no subscriber" in alone.log()
+    assert "no pdc_controller subscribing" in alone.log()
     bad = launch(["tentacle", "setpoint", "tip_q=10"], name="cli_bad")
     assert bad.wait(60) == 2 and "tip_q" in bad.log()
     # a subscriber that joins after the publish gets it (latched): degrees by default
-    cli = launch(["tentacle", "setpoint", "tip_y=10", "mid_z=-5", "--timeout", "60"],
-                 name="cli")
+    cli = launch(["tentacle", "setpoint", "tip_y=10", "mid_z=-5", "--timeout", "60",
+                  "--node", "sequencer_test"], name="cli")
     time.sleep(1.5)
     assert cli.alive(), cli.tail()
     lis = Listener(rclpy_context)
@@ -101,7 +101,8 @@ def test_setpoint_cli_delivers_latched_and_times_out(launch, rclpy_context):
         _, names, pos = lis.heard[-1]
         assert names == ["tip_y", "mid_z"]
         assert pos == [math.radians(10.0), math.radians(-5.0)]
-        cli = launch(["tentacle", "setpoint", "--rad", "tip_z=0.1"], name="cli_rad")
+        cli = launch(["tentacle", "setpoint", "--rad", "tip_z=0.1", "--node", ""],
+                     name="cli_rad")
         assert cli.wait(90) == 0, cli.tail()
         assert wait_for(lambda: len(lis.heard) >= 2, 10)
         assert lis.heard[-1][1:] == (["tip_z"], [0.1])

@@ -52,7 +52,7 @@ class Diag:
 
 class Harness:
     def __init__(self, context: Any, *, controller: str = "pdc_controller",
-                 namespace: str = DEFAULT_NAMESPACE) -> None:
+                 namespace: str = DEFAULT_NAMESPACE, listen_commands: bool = True) -> None:
         self.node = Node("controller_test_harness", namespace=namespace, context=context)
         n = self.node
         self.js_pub = n.create_publisher(JointState, JOINT_STATES, SAMPLE_QOS)
@@ -62,8 +62,9 @@ class Harness:
         self.states: list[Received] = []
         self.diags: list[Diag] = []
         self.lock = threading.Lock()
-        n.create_subscription(JointState, MOTOR_TORQUE_CMD, self._on_cmd, SAMPLE_QOS)
-        n.create_subscription(JointState, CONTROLLER_STATE, self._on_state, STATE_QOS)
+        if listen_commands:  # (1 kHz with a real driver: skip when only diagnostics matter)
+            n.create_subscription(JointState, MOTOR_TORQUE_CMD, self._on_cmd, SAMPLE_QOS)
+            n.create_subscription(JointState, CONTROLLER_STATE, self._on_state, STATE_QOS)
         n.create_subscription(DiagnosticArray, DIAGNOSTICS, self._on_diag, DIAGNOSTICS_QOS)
         self.controller = controller
         base = f"{namespace.rstrip('/')}/{controller}"

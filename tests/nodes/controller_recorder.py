@@ -60,15 +60,16 @@ class Recorder(Node):
         self.js.append((time_to_ns(msg.header.stamp), time.monotonic_ns()))
 
     def close(self) -> None:
-        r = np.array(self.rows, dtype=np.float64).reshape(-1, 4)
-        sp = np.array(self.sp, dtype=np.float64).reshape(-1, 2)
-        cmd = np.array(self.cmd, dtype=np.float64).reshape(-1, 3)
-        js = np.array(self.js, dtype=np.int64).reshape(-1, 2)
-        np.savez(self.path, stamp=r[:, 0].astype(np.int64), angle=r[:, 1], rate=r[:, 2],
-                 tension=r[:, 3], sp_stamp=sp[:, 0].astype(np.int64), sp_value=sp[:, 1],
-                 cmd_stamp=cmd[:, 0].astype(np.int64), cmd_effort=cmd[:, 1],
-                 cmd_recv=cmd[:, 2].astype(np.int64), js_recv_stamp=js[:, 0],
-                 js_recv=js[:, 1])
+        def col(rows: list, i: int, dtype: type) -> np.ndarray:
+            return np.array([r[i] for r in rows], dtype=dtype)
+
+        # stamps stay int64: float64 cannot hold wall-clock nanoseconds exactly
+        np.savez(self.path, stamp=col(self.rows, 0, np.int64), angle=col(self.rows, 1, float),
+                 rate=col(self.rows, 2, float), tension=col(self.rows, 3, float),
+                 sp_stamp=col(self.sp, 0, np.int64), sp_value=col(self.sp, 1, float),
+                 cmd_stamp=col(self.cmd, 0, np.int64), cmd_effort=col(self.cmd, 1, float),
+                 cmd_recv=col(self.cmd, 2, np.int64), js_recv_stamp=col(self.js, 0, np.int64),
+                 js_recv=col(self.js, 1, np.int64))
         self.get_logger().info(f"wrote {len(self.rows)} samples to {self.path}")
 
 

@@ -20,6 +20,7 @@ from rcl_interfaces.msg import ParameterDescriptor, ParameterType, SetParameters
 from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from rclpy.qos import QoSProfile
 from sensor_msgs.msg import JointState
 
 from tentacle_controller.pairing import StampPairer
@@ -96,6 +97,11 @@ class PdcControllerNode(Node):
             "state_decimation", 10, int_descriptor(
                 "publish controller_state on every N-th paired sample (0 = never)", 0, 100000,
                 read_only=True)))
+        depth = int(self._declare(
+            "sample_queue_depth", SAMPLE_QOS.depth, int_descriptor(
+                "history depth of the joint_states / cable_tension subscriptions (the "
+                "contract's 10; 1 = always answer the newest sample when behind)", 1, 1000,
+                read_only=True)))
         diag_period = float(self._declare(
             "diagnostics_period", 1.0, float_descriptor(
                 "period of the /diagnostics report [s, node clock]", 0.05, 60.0,
@@ -130,8 +136,11 @@ class PdcControllerNode(Node):
         self.cmd_pub = self.create_publisher(JointState, MOTOR_TORQUE_CMD, SAMPLE_QOS)
         self.state_pub = self.create_publisher(JointState, CONTROLLER_STATE, STATE_QOS)
         self.diag_pub = self.create_publisher(DiagnosticArray, DIAGNOSTICS, DIAGNOSTICS_QOS)
-        self.create_subscription(JointState, JOINT_STATES, self.on_joint_states, SAMPLE_QOS)
-        self.create_subscription(JointState, CABLE_TENSION, self.on_cable_tension, SAMPLE_QOS)
+        sample_qos = QoSProfile(depth=depth, history=SAMPLE_QOS.history,
+                                reliability=SAMPLE_QOS.reliability,
+                                durability=SAMPLE_QOS.durability)
+        self.create_subscription(JointState, JOINT_STATES, self.on_joint_states, sample_qos)
+        self.create_subscription(JointState, CABLE_TENSION, self.on_cable_tension, sample_qos)
         self.create_subscription(JointState, SETPOINT, self.on_setpoint, SETPOINT_QOS)
         self.add_pre_set_parameters_callback(self._pre_set_parameters)
         self.add_on_set_parameters_callback(self._on_set_parameters)

@@ -63,6 +63,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help=f"the stack's namespace (default {DEFAULT_NAMESPACE})")
     p.add_argument("--timeout", type=float, default=10.0,
                    help="seconds to wait for a subscriber to take it (default 10)")
+    p.add_argument("--node", default="pdc_controller",
+                   help="wait until this node's subscription has it (default pdc_controller; "
+                   "'' = any subscriber)")
     p.add_argument("--hold", action="store_true",
                    help="stay up after delivery (Ctrl-C ends) so late subscribers get it too")
     return p
@@ -102,11 +105,18 @@ def main(argv: Sequence[str] | None = None) -> int:
         text = ", ".join(f"{j} = {math.degrees(v):.4g} deg ({v:.6g} rad)"
                          for j, v in targets.items())
         deadline = time.monotonic() + args.timeout
-        while pub.get_subscription_count() == 0 and not stop.is_set():
+
+        def ready() -> bool:
+            # every subscriber the graph knows of is matched, and the one we wait for is there
+            infos = node.get_subscriptions_info_by_topic(pub.topic_name)
+            wanted = (not args.node) or any(i.node_name == args.node for i in infos)
+            return bool(infos) and wanted and pub.get_subscription_count() >= len(infos)
+
+        while not ready() and not stop.is_set():
             if time.monotonic() > deadline:
-                print(f"tentacle setpoint: no subscriber on {pub.topic_name} within "
-                      f"{args.timeout} s (is pdc_controller running, in this ROS_DOMAIN_ID?)",
-                      file=sys.stderr)
+                who = f"no {args.node} subscribing" if args.node else "no subscriber"
+                print(f"tentacle setpoint: {who} on {pub.topic_name} within {args.timeout} s "
+                      "(is it running, in this ROS_DOMAIN_ID?)", file=sys.stderr)
                 return 1
             time.sleep(0.02)
         remaining = max(deadline - time.monotonic(), 0.1)

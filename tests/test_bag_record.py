@@ -56,8 +56,7 @@ def mcap_samples(bag: Path) -> dict[str, list[tuple[int, int, list[float]]]]:
     with open(f, "rb") as fh:
         for _, ch, msg in make_reader(fh).iter_messages():
             js = decode_joint_state(msg.data)
-            out.setdefault(ch.topic, []).append((msg.log_time, js.stamp_ns,
-                                                 js.position.tolist()))
+            out.setdefault(ch.topic, []).append((msg.log_time, js.stamp_ns, list(js.position)))
     return out
 
 

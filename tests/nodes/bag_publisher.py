@@ -2,6 +2,7 @@
 
     bag_publisher.py [--rate HZ] [--duration S] [--topics joint_states,cable_tension,...]
                      [--setpoint-every S] [--log FILE.jsonl] [--summary FILE.json]
+                     [--wait-subscribers N] [--linger]
 
 Sample k on every topic: header.stamp = (1000 s + k / rate), names = the four joints,
 position[i] = k + i/10, velocity[i] = -k, effort[i] = k / 1000 + i. ``setpoint`` (latched,
@@ -68,6 +69,14 @@ class Publisher(Node):
                                            "wall": time.time_ns(), "position": position}) + "\n")
 
     def _run(self) -> None:
+        if self.a.wait_subscribers > 0:
+            while any(p.get_subscription_count() < self.a.wait_subscribers
+                      for p in self.pubs.values()):
+                if self.stop_flag.wait(0.05):
+                    self.done.set()
+                    return
+            time.sleep(1.0)  # the subscribers' side of the match settles too
+        self.get_logger().info(f"publishing {self.topics} at {self.a.rate:g} Hz")
         period = 1.0 / self.a.rate
         period_ns = round(1e9 / self.a.rate)
         msg = JointState()
@@ -129,6 +138,8 @@ def parse(argv: list[str]) -> tuple[argparse.Namespace, list[str]]:
     p.add_argument("--log", default="")
     p.add_argument("--summary", default="")
     p.add_argument("--linger", action="store_true", help="stay up after --duration")
+    p.add_argument("--wait-subscribers", type=int, default=0,
+                   help="start publishing once every topic has this many subscribers")
     return p.parse_known_args(argv)
 
 

@@ -93,35 +93,61 @@ class JointSeries:
         return cls(topic, [], z, z.copy(), e, e.copy(), e.copy())
 
 
+_FIELDS = ("position", "velocity", "effort")
+
+
 class _SeriesBuilder:
+    """Collects decoded JointStates; the common case (every message names the same joints in
+    the same order) becomes arrays in one numpy call per field."""
+
     def __init__(self, topic: str) -> None:
         self.topic = topic
         self.names: list[str] = []
         self.index: dict[str, int] = {}
-        self.rows: list[tuple[int, int, list[int], Any, Any, Any]] = []
+        self.stamps: list[int] = []
+        self.logs: list[int] = []
+        self.cols: list[tuple[int, ...]] = []
+        self.values: dict[str, list[tuple[float, ...]]] = {f: [] for f in _FIELDS}
+        self._last_names: list[str] | None = None
+        self._last_cols: tuple[int, ...] = ()
 
     def add(self, log_ns: int, data: bytes) -> None:
         js = decode_joint_state(data)
-        cols = []
-        for n in js.name:
-            i = self.index.get(n)
-            if i is None:
-                i = self.index[n] = len(self.names)
-                self.names.append(n)
-            cols.append(i)
-        self.rows.append((js.stamp_ns, log_ns, cols, js.position, js.velocity, js.effort))
+        if js.name != self._last_names:
+            cols = []
+            for n in js.name:
+                i = self.index.get(n)
+                if i is None:
+                    i = self.index[n] = len(self.names)
+                    self.names.append(n)
+                cols.append(i)
+            self._last_names, self._last_cols = js.name, tuple(cols)
+        self.stamps.append(js.stamp_ns)
+        self.logs.append(log_ns)
+        self.cols.append(self._last_cols)
+        self.values["position"].append(js.position)
+        self.values["velocity"].append(js.velocity)
+        self.values["effort"].append(js.effort)
 
     def build(self) -> JointSeries:
-        n, m = len(self.rows), len(self.names)
-        out = {f: np.full((n, m), np.nan) for f in ("position", "velocity", "effort")}
-        stamps = np.empty(n, dtype=np.int64)
-        logs = np.empty(n, dtype=np.int64)
-        for r, (st, lg, cols, pos, vel, eff) in enumerate(self.rows):
-            stamps[r], logs[r] = st, lg
-            for f, vals in (("position", pos), ("velocity", vel), ("effort", eff)):
-                if len(vals) == len(cols) and len(cols):
-                    out[f][r, cols] = vals
-        return JointSeries(self.topic, self.names, stamps, logs, **out)
+        n, m = len(self.stamps), len(self.names)
+        full = tuple(range(m))
+        out: dict[str, NDArray[np.float64]] = {}
+        for f in _FIELDS:
+            vals = self.values[f]
+            if n and all(c == full for c in self.cols) and all(len(v) == m for v in vals):
+                out[f] = np.asarray(vals, dtype=np.float64).reshape(n, m)
+                continue
+            arr = np.full((n, m), np.nan)
+            if not any(vals):  # the field is empty in every message
+                out[f] = arr
+                continue
+            for r, (cols, v) in enumerate(zip(self.cols, vals, strict=True)):
+                if len(v) == len(cols) and cols:
+                    arr[r, list(cols)] = v
+            out[f] = arr
+        return JointSeries(self.topic, self.names, np.asarray(self.stamps, dtype=np.int64),
+                           np.asarray(self.logs, dtype=np.int64), **out)
 
 
 @dataclass

@@ -11,9 +11,6 @@ import struct
 from collections.abc import Iterable
 from typing import Any, NamedTuple
 
-import numpy as np
-from numpy.typing import NDArray
-
 from tentacle_bag.errors import BagError
 from tentacle_bag.msgdefs import split_definition
 
@@ -23,14 +20,15 @@ _STAMP = struct.Struct("<iI")
 
 
 class JointStateData(NamedTuple):
-    """A decoded sensor_msgs/JointState."""
+    """A decoded sensor_msgs/JointState (arrays as tuples of floats: cheaper than numpy for
+    a few values, ``np.asarray`` them when needed)."""
 
     stamp_ns: int  #: header.stamp [ns]
     frame_id: str
     name: list[str]
-    position: NDArray[np.float64]
-    velocity: NDArray[np.float64]
-    effort: NDArray[np.float64]
+    position: tuple[float, ...]
+    velocity: tuple[float, ...]
+    effort: tuple[float, ...]
 
 
 def decode_joint_state(data: bytes | memoryview) -> JointStateData:
@@ -57,23 +55,21 @@ def decode_joint_state(data: bytes | memoryview) -> JointStateData:
             pos += 4
             names.append(bytes(b[pos:pos + n - 1]).decode())
             pos += n
-        arrays = []
+        arrays: list[tuple[float, ...]] = []
         for _ in range(3):
             pos = (pos + 3) & ~3
             count = _U32.unpack_from(b, pos)[0]
             pos += 4
             if count:
                 pos = (pos + 7) & ~7
-                end = pos + 8 * count
-                if end > len(b):
-                    raise BagError(f"JointState: array of {count} runs past the end of the data")
-                arrays.append(np.frombuffer(b[pos:end], dtype="<f8").astype(np.float64))
-                pos = end
+                arrays.append(struct.unpack_from(f"<{count}d", b, pos))
+                pos += 8 * count
             else:
-                arrays.append(np.empty(0))
+                arrays.append(())
     except (struct.error, UnicodeDecodeError) as exc:
         raise BagError(f"JointState: truncated or corrupt CDR data ({exc})") from exc
-    return JointStateData(sec * 1_000_000_000 + nsec, frame_id, names, *arrays)
+    return JointStateData(sec * 1_000_000_000 + nsec, frame_id, names, arrays[0], arrays[1],
+                          arrays[2])
 
 
 class Decoder:

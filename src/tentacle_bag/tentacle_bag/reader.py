@@ -8,16 +8,69 @@ with a pointer to ``tentacle bag repair``.
 from __future__ import annotations
 
 import json
+import struct
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO, Any, NamedTuple
 
 from mcap.exceptions import McapError
+from mcap.opcode import Opcode
 from mcap.reader import SeekingReader, make_reader
+from mcap.records import ChunkIndex
 
 from tentacle_bag import rosbag2
 from tentacle_bag.errors import BagError
+
+_CHUNK_HEAD = struct.Struct("<QQQIi")  # start, end, uncompressed size, crc, compression len
+_RECORD_HEAD = struct.Struct("<BQ")
+_MESSAGE_HEAD = struct.Struct("<HIQQ")  # channel, sequence, log time, publish time
+
+
+def _decompress(compression: str, data: bytes, size: int) -> bytes:
+    if compression == "zstd":
+        import zstandard
+
+        return bytes(zstandard.ZstdDecompressor().decompress(data, max_output_size=size))
+    if compression == "lz4":
+        import lz4.frame
+
+        return bytes(lz4.frame.decompress(data))
+    if compression == "":
+        return data
+    raise BagError(f"unsupported MCAP chunk compression {compression!r}")
+
+
+def _chunk_messages(stream: IO[bytes], ci: ChunkIndex) -> list[tuple[int, int, int, bytes]]:
+    """``(channel, log_time, publish_time, data)`` of one chunk, in file order.
+
+    A direct parse of the chunk (the mcap library's generic reader costs ~5x more per message).
+    """
+    stream.seek(ci.chunk_start_offset)
+    raw = stream.read(ci.chunk_length)
+    opcode, _ = _RECORD_HEAD.unpack_from(raw, 0)
+    if opcode != Opcode.CHUNK:
+        raise BagError(f"no chunk at offset {ci.chunk_start_offset} (opcode {opcode})")
+    pos = 9
+    _, _, usize, _, clen = _CHUNK_HEAD.unpack_from(raw, pos)
+    pos += _CHUNK_HEAD.size
+    compression = raw[pos:pos + clen].decode()
+    pos += clen
+    (dlen,) = struct.unpack_from("<Q", raw, pos)
+    pos += 8
+    data = _decompress(compression, raw[pos:pos + dlen], usize)
+    out = []
+    p, end = 0, len(data)
+    head, mhead = _RECORD_HEAD.unpack_from, _MESSAGE_HEAD.unpack_from
+    msg_op = int(Opcode.MESSAGE)
+    while p < end:
+        op, length = head(data, p)
+        p += 9
+        if op == msg_op:
+            cid, _, lt, pt = mhead(data, p)
+            out.append((cid, lt, pt, data[p + 22:p + length]))
+        p += length
+    return out
 
 
 class RawMessage(NamedTuple):
@@ -81,6 +134,7 @@ class BagReader:
         self.bag_dir, self.files = resolve_storage_files(path)
         self._streams: list[IO[bytes]] = []
         self._readers: list[SeekingReader] = []
+        self._summaries: list[Any] = []
         self.topics: dict[str, TopicInfo] = {}
         self.schemas: list[tuple[str, str, bytes]] = []
         self.start_ns = 2**63 - 1
@@ -113,6 +167,7 @@ class BagReader:
         if not isinstance(reader, SeekingReader):  # pragma: no cover - files are seekable
             raise BagError(f"{path}: not seekable")
         self._readers.append(reader)
+        self._summaries.append(summary)
         st = summary.statistics
         if st.message_count:
             self.start_ns = min(self.start_ns, st.message_start_time)
@@ -162,15 +217,55 @@ class BagReader:
         start_ns: int | None = None,
         end_ns: int | None = None,
     ) -> Iterator[RawMessage]:
-        """Messages (of ``topics``, or all) in log-time order (per file)."""
+        """Messages (of ``topics``, or all) in log-time order (per file), or in file order.
+
+        Chunks are parsed directly when they do not overlap in time (a tentacle_record bag, and
+        most others); otherwise the mcap library's reader merges them.
+        """
         wanted = None if topics is None else list(topics)
-        for reader in self._readers:
-            for schema, channel, msg in reader.iter_messages(
-                topics=wanted, log_time_order=log_time_order,
-                start_time=start_ns, end_time=end_ns,
-            ):
-                yield RawMessage(channel.topic, schema.name if schema else "", msg.log_time,
-                                 msg.publish_time, msg.data)
+        for stream, reader, summary in zip(self._streams, self._readers, self._summaries,
+                                           strict=True):
+            chunks = sorted(summary.chunk_indexes,
+                            key=lambda c: (c.message_start_time, c.chunk_start_offset))
+            overlap = any(b.message_start_time < a.message_end_time
+                          for a, b in zip(chunks, chunks[1:], strict=False))
+            if chunks and not (overlap and log_time_order):
+                yield from self._fast(stream, summary, chunks, wanted, log_time_order,
+                                      start_ns, end_ns)
+                continue
+            yield from self._slow(reader, wanted, log_time_order, start_ns, end_ns)
+
+    def _fast(self, stream: IO[bytes], summary: Any, chunks: list[ChunkIndex],
+              wanted: list[str] | None, log_time_order: bool, start_ns: int | None,
+              end_ns: int | None) -> Iterator[RawMessage]:
+        chans = {}
+        for cid, ch in summary.channels.items():
+            if wanted is None or ch.topic in wanted:
+                sch = summary.schemas.get(ch.schema_id)
+                chans[cid] = (ch.topic, sch.name if sch is not None else "")
+        lo = -1 if start_ns is None else start_ns
+        hi = 2**64 if end_ns is None else end_ns
+        for ci in chunks:
+            if ci.message_end_time < lo or ci.message_start_time >= hi:
+                continue
+            if wanted is not None and ci.message_index_offsets and not any(
+                    c in chans for c in ci.message_index_offsets):
+                continue
+            msgs = _chunk_messages(stream, ci)
+            if log_time_order and any(b[1] < a[1] for a, b in zip(msgs, msgs[1:], strict=False)):
+                msgs.sort(key=lambda m: m[1])
+            for cid, lt, pt, data in msgs:
+                c = chans.get(cid)
+                if c is not None and lo <= lt < hi:
+                    yield RawMessage(c[0], c[1], lt, pt, data)
+
+    def _slow(self, reader: SeekingReader, wanted: list[str] | None, log_time_order: bool,
+              start_ns: int | None, end_ns: int | None) -> Iterator[RawMessage]:
+        for schema, channel, msg in reader.iter_messages(
+            topics=wanted, log_time_order=log_time_order, start_time=start_ns, end_time=end_ns,
+        ):
+            yield RawMessage(channel.topic, schema.name if schema else "", msg.log_time,
+                             msg.publish_time, msg.data)
 
     def count(self, topics: Iterable[str] | None = None) -> int:
         """How many messages ``topics`` (or all) hold, from the summary."""

@@ -11,10 +11,12 @@ fsyncs, so after a SIGKILL or a power loss everything up to the last flush is on
 :func:`tentacle_bag.repair.repair_bag` makes it a readable bag again. The recorder flushes every
 ``flush_interval`` seconds (0.5 s by default).
 
-Why the mcap library and not ``rosbags``' writer (see bench/bench_record.py for the figures): it
-lets us end a chunk at any time (rosbags' MCAP writer only cuts chunks at 1 MiB, so a crash could
-lose minutes), it writes arbitrary metadata records (our ``tentacle_config``), and its per-message
-cost is within a few percent of rosbags'.
+Why the mcap library and not ``rosbags``' writer (bench/bench_record.py measures both): it lets
+us end a chunk at any time (rosbags' MCAP writer cuts chunks only at 1 MiB, about 7 s of the
+contract's topics at 1 kHz, so a crash could lose that much) and it writes arbitrary metadata
+records (our ``tentacle_config``). rosbags writes faster per message (about 300k against 180k
+messages/s here), but both are some 40x what 5 topics at 1 kHz need, and the recorder's CPU is
+dominated by receiving, not writing.
 """
 from __future__ import annotations
 

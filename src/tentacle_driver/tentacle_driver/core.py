@@ -41,6 +41,9 @@ from tentacle_msgs_py.validate import check_joint_names
 
 F64 = NDArray[np.float64]
 
+_DEVICE_FAULT_BITS = int(DEVICE_FAULTS)
+_SATURATED_BIT = int(Status.LOAD_CELL_SATURATED)
+
 #: A load cell within this many counts of its range counts as saturated (tension limit).
 SATURATION_MARGIN_COUNTS = 2.0
 #: diagnostic levels (the values of diagnostic_msgs/DiagnosticStatus)
@@ -60,6 +63,11 @@ class DriverConfig:
     tare_on_start: bool = True
     velocity_cutoff: float = DEFAULT_VELOCITY_CUTOFF  #: [Hz]
     enable_on_start: bool = False
+
+
+def flag_names(bits: int) -> str:
+    """``AMPLIFIER_FAULT|ENCODER_FAULT`` for a set of :class:`Status` bits."""
+    return "|".join(f.name or hex(f.value) for f in Status if f.value & bits) or "0"
 
 
 class SampleResult:
@@ -138,6 +146,7 @@ class DriverCore:
         self.last_currents = np.zeros(len(JOINTS))
         self._sent_nonzero = False
         self._sample_wall: OrderedDict[int, int] = OrderedDict()
+        self._zeros = np.zeros(len(self.joints))
         self._window = Window(0)
         self._last_status = 0
         self.watchdog_active = False  #: every held command has expired (or none was given)
@@ -167,9 +176,10 @@ class DriverCore:
         fault = None
         if not self.latched_reason:
             reason = self.limits.check(angle, tension)
-            if reason is None and raw.status & DEVICE_FAULTS:
-                reason = f"device fault: {Status(raw.status & DEVICE_FAULTS)!r}"
-            if reason is None and raw.status & Status.LOAD_CELL_SATURATED:
+            status = int(raw.status)
+            if reason is None and status & _DEVICE_FAULT_BITS:
+                reason = f"device fault: {flag_names(status & _DEVICE_FAULT_BITS)}"
+            if reason is None and status & _SATURATED_BIT:
                 reason = "tension limit: device reports a saturated load cell"
             if reason is not None:
                 self.latch(reason)
@@ -182,7 +192,7 @@ class DriverCore:
             self.last_trip_joints = expired
         answer = None
         if self.forced_zero_reason() is not None:
-            answer = self._command(raw.stamp_ns, np.zeros(len(self.joints)), enable=False)
+            answer = self._command(raw.stamp_ns, self._zeros, enable=False)
         self.watchdog_active = not self.gate.any_held
         result = SampleResult(raw.stamp_ns, angle, rate, tension, answer, fault)
         self.last_sample = result
@@ -217,7 +227,7 @@ class DriverCore:
         try:
             self.gate.submit(names, efforts, now_ns)
         except CommandRejected as exc:
-            return self._command(stamp_ns, np.zeros(len(self.joints)), enable=False), str(exc)
+            return self._command(stamp_ns, self._zeros, enable=False), str(exc)
         self.last_command_ns = now_ns
         t0 = self._sample_wall.get(stamp_ns)
         if t0 is not None:
@@ -225,15 +235,17 @@ class DriverCore:
         torque = self.gate.output(now_ns)
         self.watchdog_active = not self.gate.any_held
         if self.forced_zero_reason() is not None:
-            return self._command(stamp_ns, np.zeros(len(self.joints)), enable=False), None
+            return self._command(stamp_ns, self._zeros, enable=False), None
         return self._command(stamp_ns, torque, enable=True), None
 
     def _command(self, stamp_ns: int, torque: F64, *, enable: bool) -> RawCommand:
         currents = np.zeros(len(JOINTS))
         if enable:
-            currents[self.motor_index] = self.cal.current(torque)
+            currents[self.motor_index] = torque / self.cal.torque_constant
+            self._sent_nonzero = bool(currents.any())
+        else:
+            self._sent_nonzero = False
         self.last_currents = currents
-        self._sent_nonzero = bool(np.any(currents != 0.0))
         return RawCommand(stamp_ns, currents, enable)
 
     # --- enable, latch, tare, link -----------------------------------------------------------
@@ -253,7 +265,7 @@ class DriverCore:
         if last is not None:
             reason = self.limits.check(last.angle, last.tension)
             if reason is None and self._last_status & DEVICE_FAULTS:
-                reason = f"device fault: {Status(self._last_status & DEVICE_FAULTS)!r}"
+                reason = f"device fault: {flag_names(self._last_status & DEVICE_FAULTS)}"
             if reason is not None:
                 return False, f"not enabled: the last sample still violates: {reason}"
         cleared = self.latched_reason

@@ -25,7 +25,7 @@ from std_srvs.srv import SetBool, Trigger
 from tentacle_driver.backends.base import Backend, RawSample, zero_command
 from tentacle_driver.calibration import DEFAULT_VELOCITY_CUTOFF
 from tentacle_driver.core import DriverConfig, DriverCore, Throttle
-from tentacle_msgs_py.convert import arrays_to_joint_state, time_to_ns
+from tentacle_msgs_py.convert import time_to_ns
 from tentacle_msgs_py.errors import ContractError
 from tentacle_msgs_py.names import (
     CABLE_TENSION,
@@ -146,8 +146,8 @@ class DriverNode(Node):
         self._js_pub = self.create_publisher(JointState, JOINT_STATES, SAMPLE_QOS)
         self._ft_pub = self.create_publisher(JointState, CABLE_TENSION, SAMPLE_QOS)
         self._diag_pub = self.create_publisher(DiagnosticArray, DIAGNOSTICS, DIAGNOSTICS_QOS)
-        self._js_msg = JointState()
-        self._ft_msg = JointState()
+        self._js_msg = JointState(name=list(self.joints))
+        self._ft_msg = JointState(name=list(self.joints))
 
         self.backend: Backend
         if backend == "sim":
@@ -220,10 +220,13 @@ class DriverNode(Node):
             r = self.core.on_sample(raw, self._now_ns(), self._wall_ns())
             if r.answer is not None:
                 self.backend.write(r.answer)
-            js = arrays_to_joint_state(self.joints, r.stamp_ns, position=r.angle,
-                                       velocity=r.rate, msg=self._js_msg)
-            ft = arrays_to_joint_state(self.joints, r.stamp_ns, effort=r.tension,
-                                       msg=self._ft_msg)
+            sec, nsec = divmod(r.stamp_ns, 1_000_000_000)
+            js, ft = self._js_msg, self._ft_msg
+            js.header.stamp.sec = ft.header.stamp.sec = sec
+            js.header.stamp.nanosec = ft.header.stamp.nanosec = nsec
+            js.position = r.angle.tolist()
+            js.velocity = r.rate.tolist()
+            ft.effort = r.tension.tolist()
             self._js_pub.publish(js)
             self._ft_pub.publish(ft)
             tare_done = was_pending and not self.core.tare_pending

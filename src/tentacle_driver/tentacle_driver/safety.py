@@ -69,13 +69,17 @@ class CommandGate:
         self.torque_limit: F64 = lim
         self.timeout_ns = int(round(check_positive(command_timeout, what="command_timeout") * 1e9))
         self.stats = GateStats(saturations_per_joint={j: 0 for j in self.joints})
+        # plain Python lists: at most four joints, and numpy's per-call cost dominates at 1 kHz
         n = len(self.joints)
-        self._torque = np.zeros(n)
-        self._last_ns = np.zeros(n, dtype=np.int64)
-        self._held = np.zeros(n, dtype=bool)
+        self._limit = [float(v) for v in lim]
+        self._torque = [0.0] * n
+        self._last_ns = [0] * n
+        self._held = [False] * n
+        self._n_held = 0
 
     # ------------------------------------------------------------------------------------------
-    def validate(self, names: Sequence[str], efforts: Sequence[float]) -> tuple[list[int], F64]:
+    def validate(self, names: Sequence[str], efforts: Sequence[float]
+                 ) -> tuple[list[int], list[float]]:
         """Check a command; returns (joint indices, torques). Raises :class:`CommandRejected`."""
         names = list(names)
         if not names:
@@ -87,18 +91,21 @@ class CommandGate:
             )
         idx: list[int] = []
         for n in names:
-            if n not in self._index:
+            i = self._index.get(n) if isinstance(n, str) else None
+            if i is None:
                 raise CommandRejected(
                     f"motor_torque_cmd: unknown joint {n!r} (this driver drives "
                     f"{', '.join(self.joints)})"
                 )
-            i = self._index[n]
             if i in idx:
                 raise CommandRejected(f"motor_torque_cmd: joint {n!r} named twice in {names}")
             idx.append(i)
-        tau = np.asarray(efforts, dtype=np.float64)
-        if not np.all(np.isfinite(tau)):
-            bad = {n: float(v) for n, v in zip(names, tau, strict=True) if not math.isfinite(v)}
+        try:
+            tau = [float(v) for v in efforts]
+        except (TypeError, ValueError) as exc:
+            raise CommandRejected(f"motor_torque_cmd: effort {list(efforts)!r}: {exc}") from exc
+        if not all(math.isfinite(v) for v in tau):
+            bad = {n: v for n, v in zip(names, tau, strict=True) if not math.isfinite(v)}
             raise CommandRejected(f"motor_torque_cmd: non-finite torque {bad}")
         return idx, tau
 
@@ -111,49 +118,58 @@ class CommandGate:
             self.stats.last_rejection = str(exc)
             self.drop()
             raise
-        lim = self.torque_limit[idx]
-        clipped = np.clip(tau, -lim, lim)
-        sat = clipped != tau
-        if sat.any():
-            self.stats.saturations += int(np.count_nonzero(sat))
-            for k in np.flatnonzero(sat):
-                j = self.joints[idx[k]]
-                self.stats.saturations_per_joint[j] += 1
-        self._torque[idx] = clipped
-        self._last_ns[idx] = now_ns
-        self._held[idx] = True
+        for i, t in zip(idx, tau, strict=True):
+            lim = self._limit[i]
+            if t > lim or t < -lim:
+                t = lim if t > 0 else -lim
+                self.stats.saturations += 1
+                self.stats.saturations_per_joint[self.joints[i]] += 1
+            self._torque[i] = t
+            self._last_ns[i] = now_ns
+            if not self._held[i]:
+                self._held[i] = True
+                self._n_held += 1
         self.stats.accepted += 1
 
     def drop(self) -> None:
         """Forget every held torque (rejection, disable, link loss): all joints at zero."""
-        self._held[:] = False
-        self._torque[:] = 0.0
+        n = len(self.joints)
+        self._held = [False] * n
+        self._torque = [0.0] * n
+        self._n_held = 0
 
     def expire(self, now_ns: int) -> list[str]:
         """Apply the watchdog at ``now_ns``; returns the joints that expired just now."""
-        age = now_ns - self._last_ns
-        # a clock that jumped back (a restarted simulation) makes every held command stale too
-        stale = self._held & ((age > self.timeout_ns) | (age < -self.timeout_ns))
-        if not stale.any():
+        if not self._n_held:
             return []
-        self._held[stale] = False
-        self._torque[stale] = 0.0
-        self.stats.watchdog_trips += int(np.count_nonzero(stale))
-        return [self.joints[i] for i in np.flatnonzero(stale)]
+        out: list[str] = []
+        timeout = self.timeout_ns
+        for i, held in enumerate(self._held):
+            if not held:
+                continue
+            age = now_ns - self._last_ns[i]
+            # a clock that jumped back (a restarted simulation) makes a held command stale too
+            if age > timeout or age < -timeout:
+                self._held[i] = False
+                self._torque[i] = 0.0
+                self._n_held -= 1
+                out.append(self.joints[i])
+        self.stats.watchdog_trips += len(out)
+        return out
 
     def output(self, now_ns: int) -> F64:
-        """Torque per joint [N m] at ``now_ns``, after the watchdog (a copy)."""
+        """Torque per joint [N m] at ``now_ns``, after the watchdog."""
         self.expire(now_ns)
-        return self._torque.copy()
+        return np.array(self._torque)
 
     @property
     def held(self) -> NDArray[np.bool_]:
         """Which joints hold a live (not expired) command."""
-        return self._held.copy()
+        return np.array(self._held)
 
     @property
     def any_held(self) -> bool:
-        return bool(self._held.any())
+        return self._n_held > 0
 
 
 class LimitMonitor:
@@ -173,6 +189,11 @@ class LimitMonitor:
 
     def check(self, angle: F64, tension: F64) -> str | None:
         """None when within limits, else the reason (first violation, naming joint and value)."""
+        # fast path: one reduction each; NaN fails both comparisons and takes the slow path
+        if float(np.abs(angle).max()) <= self.max_angle and float(
+            (np.abs(tension) - self.max_tension).max()
+        ) < 0.0:
+            return None
         over = np.abs(angle) > self.max_angle
         if over.any():
             i = int(np.flatnonzero(over)[0])

@@ -24,7 +24,7 @@ from tentacle_driver.backends.base import (
     RawSample,
     SampleCallback,
 )
-from tentacle_msgs_py.convert import arrays_to_joint_state, joint_state_to_arrays, time_to_ns
+from tentacle_msgs_py.convert import joint_state_to_arrays, time_to_ns
 from tentacle_msgs_py.errors import ContractError
 from tentacle_msgs_py.names import JOINTS, SIM_CURRENT_CMD, SIM_SENSORS_RAW
 from tentacle_msgs_py.qos import SAMPLE_QOS
@@ -45,7 +45,8 @@ class SimBackend(Backend):
         self.bad_samples = 0
         self.commands = 0
         self.last_error = ""
-        self._msg = JointState()
+        self._names = list(JOINTS)
+        self._msg = JointState(name=list(JOINTS))
 
     def open(self, on_sample: SampleCallback, on_link: LinkCallback | None = None) -> None:
         self._on_sample = on_sample
@@ -56,16 +57,20 @@ class SimBackend(Backend):
 
     def _on_raw(self, msg: JointState) -> None:
         try:
-            arrays, _ = joint_state_to_arrays(
-                msg, JOINTS, ("position", "effort"), require_all=True, what="sim/sensors_raw"
-            )
-            enc = arrays["position"]
-            lc = arrays["effort"]
-            enc_i = np.rint(enc).astype(np.int64)
-            lc_i = np.rint(lc).astype(np.int64)
-            if np.any(np.abs(enc - enc_i) > 1e-6) or np.any(np.abs(lc - lc_i) > 1e-6):
+            if list(msg.name) == self._names and len(msg.position) == len(msg.effort) == 4:
+                # fast path: rod_sim's own layout; NaN/inf/fractions fail the rint test
+                enc = np.array(msg.position, dtype=np.float64)
+                lc = np.array(msg.effort, dtype=np.float64)
+            else:
+                arrays, _ = joint_state_to_arrays(
+                    msg, JOINTS, ("position", "effort"), require_all=True,
+                    what="sim/sensors_raw")
+                enc, lc = arrays["position"], arrays["effort"]
+            enc_r, lc_r = np.rint(enc), np.rint(lc)
+            if not (float(np.abs(enc - enc_r).max()) <= 1e-6
+                    and float(np.abs(lc - lc_r).max()) <= 1e-6):
                 raise ContractError(
-                    f"sim/sensors_raw: counts must be whole numbers, got position "
+                    f"sim/sensors_raw: counts must be finite whole numbers, got position "
                     f"{enc.tolist()} effort {lc.tolist()}"
                 )
         except ContractError as exc:
@@ -74,14 +79,17 @@ class SimBackend(Backend):
             return
         self.samples += 1
         if self._on_sample is not None:
-            self._on_sample(RawSample(time_to_ns(msg.header.stamp), enc_i, lc_i))
+            self._on_sample(RawSample(time_to_ns(msg.header.stamp), enc_r.astype(np.int64),
+                                      lc_r.astype(np.int64)))
 
     def write(self, cmd: RawCommand) -> None:
         if self._pub is None:
             return
-        currents = cmd.currents if cmd.enable else np.zeros(len(JOINTS))
         with self._lock:
-            msg = arrays_to_joint_state(JOINTS, cmd.stamp_ns, effort=currents, msg=self._msg)
+            msg = self._msg
+            msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(int(cmd.stamp_ns),
+                                                                    1_000_000_000)
+            msg.effort = cmd.currents.tolist() if cmd.enable else [0.0, 0.0, 0.0, 0.0]
             self._pub.publish(msg)
             self.commands += 1
 

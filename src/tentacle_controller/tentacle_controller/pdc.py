@@ -343,6 +343,10 @@ class PdcLaw:
         self.steady_state_error: FloatArray = np.zeros(n)
         self.last_stamp_ns: int | None = None
         self.last: PdcOutput | None = None
+        self._all_present = np.ones(n, dtype=bool)
+        EI = robot.rod.bending_stiffness
+        self._strain_coef = np.where(
+            self.cabled, self.cable_offset**2 * self.station / (2.0 * EI), 0.0)
         if gains is not None:
             unknown = sorted(set(gains) - set(self.joints))
             if unknown:
@@ -411,6 +415,13 @@ class PdcLaw:
         return self.setpoint + self.steady_state_error
 
     # --- the law -------------------------------------------------------------------------------
+    def _refuse_non_finite(self, x: FloatArray, mask: NDArray[np.bool_] | None) -> None:
+        for name, row in zip(("angle [rad]", "rate [rad/s]", "tension [N]"), x, strict=True):
+            bad = {j: float(v) for i, (j, v) in enumerate(zip(self.joints, row, strict=True))
+                   if (mask is None or mask[i]) and not math.isfinite(v)}
+            if bad:
+                raise ContractError(f"sample {name}: non-finite value(s) {bad}")
+
     def update(
         self,
         stamp_ns: int,
@@ -431,39 +442,29 @@ class PdcLaw:
                 f"sample stamp {stamp} ns is not after the previous {self.last_stamp_ns} ns"
             )
         n = len(self.joints)
-        mask = (
-            np.ones(n, dtype=bool)
-            if present is None
-            else np.asarray(present, dtype=bool).reshape(n)
-        )
-        arrays = []
-        for name, values in (("angle [rad]", angle), ("rate [rad/s]", rate),
-                             ("tension [N]", tension)):
-            arr = np.asarray(values, dtype=np.float64).reshape(n)
-            if not np.all(np.isfinite(arr[mask])):
-                bad = {j: float(v) for j, v, m in zip(self.joints, arr, mask, strict=True)
-                       if m and not math.isfinite(v)}
-                raise ContractError(f"sample {name}: non-finite value(s) {bad}")
-            arrays.append(np.where(mask, arr, 0.0))
-        y, w, F = arrays
-        tau, sat = pdc_torque(y, w, F, self.setpoint, self.kp, self.kd, self.kc,
-                              self.torque_limit)
+        # the hot path (1 kHz): a handful of numpy calls on one (3, n) block
+        x = np.array((angle, rate, tension), dtype=np.float64).reshape(3, n)
+        finite = np.isfinite(x)
+        mask = None if present is None else np.asarray(present, dtype=bool).reshape(n)
+        if not (finite.all() if mask is None else finite[:, mask].all()):
+            self._refuse_non_finite(x, mask)
+        if mask is not None:
+            x[:, ~mask] = 0.0
+        y, w, F = x
         e = y - self.setpoint
+        tau = -self.kp * e - self.kd * w - self.kc * F  # (21)
+        sat = np.abs(tau) > self.torque_limit
+        if sat.any():
+            tau = np.clip(tau, -self.torque_limit, self.torque_limit)
+        V = 0.5 * self.Kp * e * e + 0.5 * self.Jeff * w * w  # (25), boundary terms
         if self.energy_includes_strain:
-            V = boundary_energy(e, w, self.Kp, self.Jeff, tension=np.where(self.cabled, F, 0.0),
-                                cable_offset=self.cable_offset,
-                                EI=self.robot.rod.bending_stiffness, station=self.station)
+            V += self._strain_coef * F * F  # (a F)^2 s / (2 EI), cabled joints only
+        if mask is None:
+            out = PdcOutput(stamp, tau, sat, e, V, self._all_present)
         else:
-            V = boundary_energy(e, w, self.Kp, self.Jeff)
-        nan = np.full(n, np.nan)
-        out = PdcOutput(
-            stamp_ns=stamp,
-            tau=np.where(mask, tau, nan),
-            saturated=sat & mask,
-            error=np.where(mask, e, nan),
-            V=np.where(mask, V, nan),
-            present=mask,
-        )
+            absent = ~mask
+            tau[absent] = e[absent] = V[absent] = np.nan
+            out = PdcOutput(stamp, tau, sat & mask, e, V, mask)
         self.last_stamp_ns = stamp
         self.last = out
         return out

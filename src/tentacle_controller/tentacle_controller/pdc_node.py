@@ -34,8 +34,9 @@ from tentacle_controller.pdc import (
     PdcLaw,
     validate_gain,
 )
+from tentacle_controller.samples import SampleUnpacker
 from tentacle_controller.setpoints import DEFAULT_MAX_SETPOINT_DEG, check_setpoint
-from tentacle_msgs_py.convert import joint_state_to_arrays, ns_to_time, time_to_ns
+from tentacle_msgs_py.convert import ns_to_time, time_to_ns
 from tentacle_msgs_py.errors import ContractError
 from tentacle_msgs_py.names import (
     CABLE_TENSION,
@@ -44,7 +45,6 @@ from tentacle_msgs_py.names import (
     DEFAULT_NAMESPACE,
     DIAGNOSTICS,
     JOINT_STATES,
-    JOINTS,
     MOTOR_TORQUE_CMD,
     SETPOINT,
 )
@@ -107,8 +107,7 @@ class PdcControllerNode(Node):
                 "period of the /diagnostics report [s, node clock]", 0.05, 60.0,
                 read_only=True)))
 
-        # joint selection: message arrays are unpacked in JOINTS order, then indexed
-        self._sel = np.array([JOINTS.index(j) for j in self.joints], dtype=np.intp)
+        self._unpacker = SampleUnpacker(self.joints)
         self.pairer: StampPairer[tuple[np.ndarray, np.ndarray, np.ndarray],
                                  tuple[np.ndarray, np.ndarray]] = StampPairer(64)
         self._cmd_msg = JointState()
@@ -241,26 +240,25 @@ class PdcControllerNode(Node):
     def on_joint_states(self, msg: JointState) -> None:
         t0 = time.perf_counter_ns()
         try:
-            arrays, present = joint_state_to_arrays(msg, JOINTS, ("position", "velocity"),
-                                                    what="joint_states")
+            (angle, rate), present = self._unpacker.unpack(
+                msg.name, (msg.position, msg.velocity), what="joint_states",
+                field_names=("position", "velocity"))
         except ContractError as exc:
             self._bad_sample(exc)
             return
-        half = (arrays["position"][self._sel], arrays["velocity"][self._sel], present[self._sel])
-        pair = self.pairer.add_a(time_to_ns(msg.header.stamp), half)
+        pair = self.pairer.add_a(time_to_ns(msg.header.stamp), (angle, rate, present))
         if pair is not None:
             self._on_pair(*pair, t0)
 
     def on_cable_tension(self, msg: JointState) -> None:
         t0 = time.perf_counter_ns()
         try:
-            arrays, present = joint_state_to_arrays(msg, JOINTS, ("effort",),
-                                                    what="cable_tension")
+            (tension,), present = self._unpacker.unpack(
+                msg.name, (msg.effort,), what="cable_tension", field_names=("effort",))
         except ContractError as exc:
             self._bad_sample(exc)
             return
-        half = (arrays["effort"][self._sel], present[self._sel])
-        pair = self.pairer.add_b(time_to_ns(msg.header.stamp), half)
+        pair = self.pairer.add_b(time_to_ns(msg.header.stamp), (tension, present))
         if pair is not None:
             self._on_pair(*pair, t0)
 
@@ -423,6 +421,18 @@ class PdcControllerNode(Node):
         self.diag_pub.publish(arr)
         self._reported = (self.commands, self.refused_setpoints, self.refused_gains, sat_total)
         self._last_report_ns = now
+
+
+    def close(self) -> None:
+        """A summary on the way out (run_node calls this before destroying the node)."""
+        comp = np.array(self._compute_ns, dtype=np.float64) * 1e-3
+        timing = (f"; callback-to-publish p50 {np.percentile(comp, 50):.0f} us, p99 "
+                  f"{np.percentile(comp, 99):.0f} us (last {comp.size})" if comp.size else "")
+        self.get_logger().info(
+            f"answered {self.commands} samples, {int(self.saturations.sum())} saturated, "
+            f"{self.pairer.dropped_unpaired + self.pairer.dropped_late} halves dropped, "
+            f"{self.refused_setpoints} setpoints and {self.refused_gains} gain changes "
+            f"refused{timing}")
 
 
 def main(args: Sequence[str] | None = None) -> None:

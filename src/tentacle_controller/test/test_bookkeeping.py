@@ -4,6 +4,7 @@ import math
 import pytest
 
 from tentacle_controller.pairing import StampPairer
+from tentacle_controller.samples import SampleUnpacker
 from tentacle_controller.sequence import Sequencer, StepSequence
 from tentacle_controller.setpoint_cli import parse_targets
 from tentacle_controller.setpoints import check_setpoint
@@ -118,3 +119,21 @@ def test_cli_parse_targets():
             parse_targets([bad])
     with pytest.raises(ContractError, match="twice"):
         parse_targets(["tip_y=1", "tip_y=2"])
+
+
+# --- unpacking samples -------------------------------------------------------------------------
+def test_unpacker_orders_selects_and_refuses():
+    u = SampleUnpacker(("tip_y", "tip_z"))
+    (pos, vel), present = u.unpack(["tip_z", "mid_y", "tip_y"], ([3.0, 1.0, 2.0], [6.0, 4.0, 5.0]))
+    assert pos.tolist() == [2.0, 3.0] and vel.tolist() == [5.0, 6.0] and present.all()
+    (eff,), present = u.unpack(["tip_y"], ([7.0],))  # a subset: the absent joint is NaN
+    assert eff[0] == 7.0 and math.isnan(eff[1]) and present.tolist() == [True, False]
+    (eff,), present = u.unpack(["mid_y"], ([7.0],))
+    assert not present.any()
+    for names, fields, match in ((["tip_q"], ([1.0],), "tip_q"),
+                                 (["tip_y", "tip_y"], ([1.0, 1.0],), "twice"),
+                                 (["tip_y"], ([1.0, 2.0],), "length 2"),
+                                 (["mid_y", "tip_y"], ([math.nan, 1.0],), "nan"),
+                                 (["tip_y"], ([],), "length 0")):
+        with pytest.raises(ContractError, match=match):
+            u.unpack(names, fields, field_names=("position",))

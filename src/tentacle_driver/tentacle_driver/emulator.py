@@ -268,8 +268,10 @@ class DeviceEmulator:
                     continue
                 self.commands_received += 1
                 cur = np.array(frame.currents, dtype=np.float64)
-                if not np.all(np.isfinite(cur)):
+                if not np.all(np.isfinite(cur)):  # never applied: the amplifiers go to zero
                     self._cmd_error = True
+                    self._current = np.zeros(4)
+                    self._enable = False
                     continue
                 self.last_command = frame
                 self._current = cur

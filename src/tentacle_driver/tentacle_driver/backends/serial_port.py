@@ -18,6 +18,7 @@ import threading
 import time
 from collections import OrderedDict
 from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 
@@ -85,7 +86,7 @@ class SerialBackend(Backend):
         self._log = log or (lambda _msg: None)
         self.decoder = StreamDecoder(accept=(TYPE_SENSOR,))
         self.clock = ClockMapper()
-        self._ser: object | None = None
+        self._ser: Any = None  # serial.Serial while open
         self._write_lock = threading.Lock()
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
@@ -159,7 +160,7 @@ class SerialBackend(Backend):
         ser, self._ser = self._ser, None
         if ser is not None:
             try:
-                ser.close()  # type: ignore[attr-defined]
+                ser.close()
             except Exception:  # noqa: BLE001 - closing a dead port may fail any way
                 pass
 
@@ -174,8 +175,8 @@ class SerialBackend(Backend):
                 self._log(f"opened {self.port} at {self.baud} baud")
             ser = self._ser
             try:
-                n = ser.in_waiting  # type: ignore[attr-defined]
-                data = ser.read(n if n > 0 else 1)  # type: ignore[attr-defined]
+                n = ser.in_waiting
+                data = ser.read(n if n > 0 else 1)
             except (serial.SerialException, OSError, TypeError, AttributeError) as exc:
                 self._lost(f"{self.port}: {exc}")
                 continue
@@ -234,7 +235,7 @@ class SerialBackend(Backend):
             return
         with self._write_lock:
             try:
-                ser.write(data)  # type: ignore[attr-defined]
+                ser.write(data)
             except Exception as exc:  # noqa: BLE001 - any port error: the reader reconnects
                 self.write_errors += 1
                 self.last_error = f"write {self.port}: {exc}"

@@ -53,11 +53,12 @@ def init(args: Sequence[str] | None = None) -> StopFlag:
     return flag
 
 
-def make_executor() -> Any:
-    """The executor every tentacle node uses (see the module docstring)."""
+def make_executor(context: Any = None) -> Any:
+    """The executor every tentacle node uses (see the module docstring); ``context`` defaults
+    to rclpy's global one."""
     from rclpy.experimental import EventsExecutor
 
-    return EventsExecutor()
+    return EventsExecutor(context=context)
 
 
 def spin(

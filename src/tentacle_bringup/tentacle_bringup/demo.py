@@ -1,0 +1,380 @@
+"""``tentacle demo``: the paper's experiment on the simulated robot, end to end.
+
+For each run (by default kc = 0 and kc = 6 b/r, with the paper's kp and kd in our units) it starts
+the same executables a user would ``ros2 run``, as separate processes, each in a ROS domain of
+the run's own under the network rule: ``rod_sim``, ``tentacle_driver`` (sim backend, enabled),
+``pdc_controller``, ``tentacle_record`` and, once samples flow, ``setpoint_sequencer``
+(0 -> 10 -> 20 -> 0 degrees on ``tip_y``, Figure 5). The run ends when the sequencer exits; the
+recorder is stopped first (SIGINT: it finalises the bag), then the others, each by its PID.
+A process that dies early, or Ctrl-C, stops them all and prints the dead one's last log lines.
+
+Afterwards it writes ``<out>/`` with both bags, the Figure 5 and Figure 6 PNGs and ``report.md``,
+whose table (final angle against (31), settling time, tension ripple, latency) it also prints.
+Lockstep by default, so the numbers repeat; ``--realtime`` runs on the wall clock.
+
+Node parameters come from ``config/demo.yaml`` and the robot from ``config/robot.yaml``, the same
+files the launch file reads.
+"""
+from __future__ import annotations
+
+import argparse
+import datetime as _dt
+import os
+import shutil
+import sys
+import threading
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from importlib.resources import files
+from pathlib import Path
+
+from tentacle_msgs_py import ContractError
+from tentacle_msgs_py.process import DomainLease, NodeProcess, ros_env
+from tentacle_msgs_py.robot import load_robot
+
+#: processes of one run, in start order (the sequencer starts last, once samples flow)
+NODES = ("tentacle_record", "pdc_controller", "tentacle_driver", "rod_sim")
+
+
+def config_file(name: str) -> Path:
+    """A file of tentacle_bringup's ``config/`` (the venv and a colcon install alike)."""
+    return Path(str(files("tentacle_bringup") / "config" / name))
+
+
+@dataclass(frozen=True)
+class RunSpec:
+    """One demo run: a label and the PDC gains on the commanded joint (SI units)."""
+
+    label: str
+    kp: float
+    kd: float
+    kc: float
+
+
+@dataclass
+class DemoOptions:
+    out: Path
+    runs: list[RunSpec]
+    joint: str = "tip_y"
+    steps_deg: list[float] = field(default_factory=lambda: [10.0, 20.0, 0.0])
+    dwell: float = 4.0
+    start_delay: float = 0.5
+    realtime: bool = False
+    seed: int = 1
+    run_timeout: float = 300.0  #: wall seconds one run may take before the demo gives up
+    quiet: bool = False
+
+    @property
+    def sim_duration(self) -> float:
+        return self.start_delay + self.dwell * len(self.steps_deg)
+
+
+class DemoError(RuntimeError):
+    """A run could not complete: the message says which process and why."""
+
+
+def write_overlay(path: Path, per_node: dict[str, dict[str, object]]) -> Path:
+    """A ROS parameter file with the run's overrides, one section per node.
+
+    Passed after demo.yaml, so that for the same node key the later file wins. (``-p`` would not
+    do: it sets ``/**`` parameters, and node-specific sections of a params file beat those.)
+    """
+    import yaml
+
+    doc = {f"/**/{node}": {"ros__parameters": params} for node, params in per_node.items()}
+    path.write_text(yaml.safe_dump(doc, sort_keys=False))
+    return path
+
+
+class Progress:
+    """Follows a run: simulated time from ``sim/backbone`` stamps (about 30 Hz) and the first
+    setpoint's stamp, both on the node clock (simulated time in lockstep)."""
+
+    def __init__(self, domain_id: int) -> None:
+        import rclpy
+        from rclpy.node import Node
+        from sensor_msgs.msg import JointState
+        from visualization_msgs.msg import Marker
+
+        from tentacle_msgs_py import DEFAULT_NAMESPACE
+        from tentacle_msgs_py.convert import time_to_ns
+        from tentacle_msgs_py.names import SETPOINT, SIM_BACKBONE
+        from tentacle_msgs_py.qos import SETPOINT_QOS, VISUALIZATION_QOS
+        from tentacle_msgs_py.runtime import make_executor
+
+        self._ctx = rclpy.Context()
+        rclpy.init(context=self._ctx, domain_id=domain_id,
+                   signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
+        self._node = Node("tentacle_demo_monitor", namespace=DEFAULT_NAMESPACE,
+                          context=self._ctx)
+        self.first_ns: int | None = None
+        self.last_ns: int | None = None
+        self.last_wall = time.monotonic()
+        self.first_setpoint_ns: int | None = None
+
+        def on_setpoint(msg: JointState) -> None:
+            if self.first_setpoint_ns is None:
+                self.first_setpoint_ns = time_to_ns(msg.header.stamp)
+
+        def on_marker(msg: Marker) -> None:
+            ns = time_to_ns(msg.header.stamp)
+            if self.first_ns is None:
+                self.first_ns = ns
+            self.last_ns = ns
+            self.last_wall = time.monotonic()
+
+        self._node.create_subscription(Marker, SIM_BACKBONE, on_marker, VISUALIZATION_QOS)
+        self._node.create_subscription(JointState, SETPOINT, on_setpoint, SETPOINT_QOS)
+        self._ex = make_executor(self._ctx)
+        self._ex.add_node(self._node)
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._spin, daemon=True)
+        self._thread.start()
+
+    def _spin(self) -> None:
+        while not self._stop.is_set():
+            self._ex.spin_once(timeout_sec=0.05)
+
+    def sequence_time(self, start_delay: float) -> float:
+        """Simulated seconds into the step sequence (0 until its first setpoint)."""
+        if self.first_setpoint_ns is None or self.last_ns is None:
+            return 0.0
+        return max(0.0, (self.last_ns - self.first_setpoint_ns) / 1e9 + start_delay)
+
+    def close(self) -> None:
+        import rclpy
+
+        self._stop.set()
+        self._thread.join(timeout=2.0)
+        self._ex.remove_node(self._node)
+        self._ex.shutdown(timeout_sec=1.0)
+        self._node.destroy_node()
+        rclpy.try_shutdown(context=self._ctx)
+
+
+def _log(opts: DemoOptions, text: str) -> None:
+    if not opts.quiet:
+        print(text, flush=True)
+
+
+def run_once(spec: RunSpec, opts: DemoOptions, bag_dir: Path, log_dir: Path) -> Path:
+    """One run; returns the bag directory. Every process is stopped when it returns or raises."""
+    demo_yaml = str(config_file("demo.yaml"))
+    robot_yaml = str(config_file("robot.yaml"))
+    lockstep = not opts.realtime
+    common = ["--ros-args", "--params-file", robot_yaml, "--params-file", demo_yaml]
+    sim_time = {"use_sim_time": lockstep}
+    j = opts.joint
+    per_node: dict[str, dict[str, object]] = {
+        "rod_sim": {"clock_mode": "lockstep" if lockstep else "realtime", "seed": opts.seed},
+        "tentacle_driver": {**sim_time, "joints": [j], "enable_on_start": True},
+        "pdc_controller": {
+            **sim_time,
+            "joints": [j],
+            f"gains.{j}.kp": spec.kp,
+            f"gains.{j}.kd": spec.kd,
+            f"gains.{j}.kc": spec.kc,
+        },
+        "tentacle_record": {"output": str(bag_dir)},
+        "setpoint_sequencer": {
+            **sim_time,
+            "joint": j,
+            "steps_deg": [float(s) for s in opts.steps_deg],
+            "dwell": opts.dwell,
+            "start_delay": opts.start_delay,
+            "repeat": 1,
+            "at_end": "exit",
+        },
+    }
+    overlay = write_overlay(log_dir / f"{spec.label}-params.yaml", per_node)
+    common += ["--params-file", str(overlay)]
+    procs: dict[str, NodeProcess] = {}
+    progress: Progress | None = None
+    with DomainLease() as lease:
+        env = ros_env(lease.domain_id)
+        try:
+            for name in NODES:
+                procs[name] = NodeProcess([name, *common], env,
+                                          log_dir, name=f"{spec.label}-{name}")
+                _note_pid(log_dir, procs[name])
+            progress = Progress(lease.domain_id)
+            _wait(lambda: progress is not None and progress.first_ns is not None, procs, 60.0,
+                  "no samples from rod_sim")
+            procs["setpoint_sequencer"] = NodeProcess(
+                ["setpoint_sequencer", *common],
+                env, log_dir, name=f"{spec.label}-setpoint_sequencer")
+            seq = procs["setpoint_sequencer"]
+            _note_pid(log_dir, seq)
+            total = opts.sim_duration
+            bar = ProgressBar(f"run {spec.label}", total, quiet=opts.quiet)
+            t0 = time.monotonic()
+            try:
+                while seq.alive():
+                    _check_alive(procs, exclude=("setpoint_sequencer",))
+                    bar.update(min(total, progress.sequence_time(opts.start_delay)))
+                    if time.monotonic() - t0 > opts.run_timeout:
+                        raise DemoError(f"run {spec.label} took longer than {opts.run_timeout} s")
+                    if time.monotonic() - progress.last_wall > 30.0:
+                        raise DemoError("rod_sim stopped publishing for 30 s")
+                    time.sleep(0.2)
+                bar.update(total)
+            finally:
+                bar.close()
+            if seq.proc.returncode != 0:
+                raise DemoError(f"setpoint_sequencer exited with {seq.proc.returncode}:\n"
+                                f"{seq.tail(20)}")
+            # the recorder first, so the bag holds everything up to the end of the sequence
+            rc = procs["tentacle_record"].stop(timeout=20.0)
+            if rc != 0:
+                raise DemoError(f"tentacle_record exited with {rc}:\n"
+                                f"{procs['tentacle_record'].tail(20)}")
+        finally:
+            if progress is not None:
+                progress.close()
+            for p in reversed(list(procs.values())):
+                p.stop()
+    return bag_dir
+
+
+class ProgressBar:
+    """A tqdm bar on a terminal; on a pipe or CI log, a line at each quarter instead."""
+
+    def __init__(self, desc: str, total: float, *, quiet: bool = False) -> None:
+        self.desc, self.total, self.quiet = desc, total, quiet
+        self._tty = sys.stderr.isatty()
+        self._bar = None
+        self._quarter = 0
+        self._t0 = time.monotonic()
+        if not quiet and self._tty:
+            from tqdm import tqdm
+
+            self._bar = tqdm(total=round(total, 1), unit="sim s", desc=desc, leave=True,
+                             bar_format="{desc}: {percentage:3.0f}%|{bar}| {n:.1f}/{total:.1f} "
+                                        "{unit} [{elapsed}<{remaining}]")
+
+    def update(self, done: float) -> None:
+        if self._bar is not None:
+            self._bar.n = round(done, 1)
+            self._bar.refresh()
+        elif not self.quiet:
+            q = int(4 * done / self.total) if self.total > 0 else 4
+            if q > self._quarter:
+                self._quarter = q
+                print(f"{self.desc}: {done:.1f}/{self.total:.1f} sim s "
+                      f"({time.monotonic() - self._t0:.0f} s wall)", flush=True)
+
+    def close(self) -> None:
+        if self._bar is not None:
+            self._bar.close()
+
+
+def _note_pid(log_dir: Path, p: NodeProcess) -> None:
+    """``logs/processes.txt``: one ``name pid log`` line per process started, so a user (or a
+    test) can check that none outlives the demo."""
+    with open(log_dir / "processes.txt", "a") as f:
+        f.write(f"{p.name} {p.pid} {p.log_path}\n")
+
+
+def _check_alive(procs: dict[str, NodeProcess], exclude: Sequence[str] = ()) -> None:
+    for name, p in procs.items():
+        if name not in exclude and not p.alive():
+            raise DemoError(f"{name} died (exit {p.proc.returncode}); its last lines:\n"
+                            f"{p.tail(25)}")
+
+
+def _wait(pred: object, procs: dict[str, NodeProcess], timeout: float, what: str) -> None:
+    deadline = time.monotonic() + timeout
+    while not pred():  # type: ignore[operator]
+        _check_alive(procs)
+        if time.monotonic() > deadline:
+            raise DemoError(f"{what} within {timeout} s")
+        time.sleep(0.1)
+
+
+def default_runs(kp: float, kd: float, kc_values: Sequence[float]) -> list[RunSpec]:
+    robot = load_robot()
+    lever = robot.actuator("tip_y").tension_lever  # b/r [m]
+    runs = []
+    for kc in kc_values:
+        ratio = kc / lever
+        label = "kc0" if kc == 0 else f"kc{ratio:g}br"
+        runs.append(RunSpec(label=label, kp=kp, kd=kd, kc=kc))
+    return runs
+
+
+def run_demo(opts: DemoOptions) -> int:
+    """All runs, then the report. Returns an exit code."""
+    from tentacle_bringup.report import write_report
+
+    opts.out.mkdir(parents=True, exist_ok=True)
+    log_dir = opts.out / "logs"
+    log_dir.mkdir(exist_ok=True)
+    bags: list[tuple[RunSpec, Path]] = []
+    t0 = time.monotonic()
+    mode = "realtime" if opts.realtime else "lockstep"
+    _log(opts, f"tentacle demo: {len(opts.runs)} runs, {mode}, steps {opts.steps_deg} deg on "
+               f"{opts.joint}, dwell {opts.dwell} s -> {opts.out}")
+    for spec in opts.runs:
+        bag = opts.out / f"bag-{spec.label}"
+        if bag.exists():
+            shutil.rmtree(bag)
+        _log(opts, f"run {spec.label}: kp={spec.kp} N m/rad, kd={spec.kd} N m s/rad, "
+                   f"kc={spec.kc} m")
+        run_once(spec, opts, bag, log_dir)
+        bags.append((spec, bag))
+    table = write_report(opts.out, bags, opts, wall_time=time.monotonic() - t0)
+    _log(opts, "\n" + table)
+    _log(opts, f"\nwrote {opts.out}/report.md, figure5.png, figure6.png and the bags "
+               f"in {time.monotonic() - t0:.0f} s")
+    return 0
+
+
+def parse_args(argv: Sequence[str]) -> DemoOptions:
+    robot = load_robot()
+    lever = robot.actuator("tip_y").tension_lever
+    p = argparse.ArgumentParser(prog="tentacle demo", description=__doc__.split("\n\n")[0])
+    p.add_argument("--out", type=Path, default=None,
+                   help="output folder (default bags/demo-<time>)")
+    p.add_argument("--realtime", action="store_true",
+                   help="run on the wall clock instead of lockstep")
+    p.add_argument("--kp", type=float, default=0.38, help="kp [N m/rad] (default 0.38)")
+    p.add_argument("--kd", type=float, default=0.04, help="kd [N m s/rad] (default 0.04)")
+    p.add_argument("--kc", type=float, nargs="+", default=[0.0, 6 * lever],
+                   help=f"kc [m] of each run (default 0 and 6 b/r = {6 * lever:g})")
+    p.add_argument("--steps", type=float, nargs="+", default=[10.0, 20.0, 0.0],
+                   help="setpoint steps [deg] (default 10 20 0)")
+    p.add_argument("--dwell", type=float, default=4.0, help="seconds per step (default 4)")
+    p.add_argument("--start-delay", type=float, default=0.5, help="seconds before the first step")
+    p.add_argument("--joint", default="tip_y", help="joint to step (default tip_y)")
+    p.add_argument("--seed", type=int, default=1, help="noise seed of rod_sim")
+    p.add_argument("--timeout", type=float, default=300.0, help="wall seconds per run at most")
+    p.add_argument("--quiet", action="store_true", help="no progress bars")
+    a = p.parse_args(list(argv))
+    for name, v in (("kp", a.kp), ("kd", a.kd), *(("kc", k) for k in a.kc)):
+        if not v >= 0.0 or v == float("inf"):
+            raise ContractError(f"--{name}: {v} must be a finite number >= 0")
+    if a.dwell <= 0:
+        raise ContractError(f"--dwell: {a.dwell} must be > 0")
+    out = a.out or Path("bags") / f"demo-{_dt.datetime.now():%Y%m%d-%H%M%S}"
+    return DemoOptions(out=out, runs=default_runs(a.kp, a.kd, a.kc), joint=a.joint,
+                       steps_deg=list(a.steps), dwell=a.dwell, start_delay=a.start_delay,
+                       realtime=a.realtime, seed=a.seed, run_timeout=a.timeout, quiet=a.quiet)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    try:
+        opts = parse_args(sys.argv[1:] if argv is None else argv)
+        return run_demo(opts)
+    except KeyboardInterrupt:
+        print("\ntentacle demo: interrupted; every process it started is stopped",
+              file=sys.stderr)
+        return 130
+    except (DemoError, ContractError) as exc:
+        print(f"tentacle demo: {exc}", file=sys.stderr)
+        return 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,139 @@
+"""The demo's report: both bags analysed, Figures 5 and 6, ``report.md`` and the printed table.
+
+All the numbers come from the bags alone (tentacle_bag's analysis reads the gains and the robot
+from the configuration record the recorder stores), so ``tentacle bag analyze`` on a bag gives
+the same figures.
+"""
+from __future__ import annotations
+
+import math
+import shutil
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from tentacle_bag.analysis import BagReport, analyze_bag
+from tentacle_bag.plots import plot_bags
+
+DEG = 180.0 / math.pi
+FIGURE5 = "figure5.png"
+FIGURE6 = "figure6.png"
+
+
+@dataclass(frozen=True)
+class RunSummary:
+    """One run's line of the comparison table."""
+
+    label: str
+    kp: float
+    kd: float
+    kc: float
+    final_error_pct: float | None  #: worst |final - (31)| / |step| over the steps [%]
+    settling_s: float | None  #: longest 2 % settling time over the steps [s]
+    unsettled_steps: int
+    ripple_rms_n: float | None  #: tension ripple RMS after settling, large step [N]
+    decay_per_s: float | None  #: decay rate of the dominant tension mode, large step [1/s]
+    damping_ratio: float | None
+    mode_hz: float | None
+    latency_median_ms: float | None
+    latency_p99_ms: float | None
+    missed_samples: int
+
+
+def summarize(label: str, gains: tuple[float, float, float], rep: BagReport) -> RunSummary:
+    """Reduce a :class:`BagReport` to the comparison figures."""
+    errs, settle, unsettled = [], [], 0
+    for s in rep.steps:
+        step = abs(s.target - s.previous)
+        if s.predicted_final_angle is not None and step > 0:
+            errs.append(abs(s.final_angle - s.predicted_final_angle) / step * 100.0)
+        if s.response.settling_time is not None:
+            settle.append(s.response.settling_time)
+        if not s.response.settled:
+            unsettled += 1
+    big = max(rep.steps, key=lambda s: abs(s.target - s.previous)) if rep.steps else None
+    t = big.tension if big is not None else None
+    mode = t.mode if t is not None else None
+    return RunSummary(
+        label=label, kp=gains[0], kd=gains[1], kc=gains[2],
+        final_error_pct=max(errs) if errs else None,
+        settling_s=max(settle) if settle else None,
+        unsettled_steps=unsettled,
+        ripple_rms_n=t.ripple_rms if t is not None else None,
+        decay_per_s=mode.decay_rate if mode is not None else None,
+        damping_ratio=mode.damping_ratio if mode is not None else None,
+        mode_hz=mode.frequency if mode is not None else None,
+        latency_median_ms=rep.run.latency_median_ms,
+        latency_p99_ms=rep.run.latency_p99_ms,
+        missed_samples=rep.run.missed_samples,
+    )
+
+
+def _f(x: float | None, fmt: str) -> str:
+    return "-" if x is None or not math.isfinite(x) else format(x, fmt)
+
+
+def comparison_table(rows: Sequence[RunSummary], *, markdown: bool) -> str:
+    head = ["run", "kp [N m/rad]", "kd [N m s/rad]", "kc [m]", "final vs (31) [% of step]",
+            "settling 2% [s]", "F ripple rms [N]", "F decay [1/s]", "zeta", "mode [Hz]",
+            "latency median/p99 [ms]", "missed samples"]
+    body = [[r.label, f"{r.kp:g}", f"{r.kd:g}", f"{r.kc:g}", _f(r.final_error_pct, ".2f"),
+             _f(r.settling_s, ".3f") + (f" ({r.unsettled_steps} unsettled)"
+                                        if r.unsettled_steps else ""),
+             _f(r.ripple_rms_n, ".4f"), _f(r.decay_per_s, ".3f"), _f(r.damping_ratio, ".4f"),
+             _f(r.mode_hz, ".3f"),
+             f"{_f(r.latency_median_ms, '.2f')}/{_f(r.latency_p99_ms, '.2f')}",
+             str(r.missed_samples)] for r in rows]
+    if markdown:
+        lines = ["| " + " | ".join(head) + " |", "|" + "|".join("---" for _ in head) + "|"]
+        lines += ["| " + " | ".join(r) + " |" for r in body]
+        return "\n".join(lines)
+    widths = [max(len(h), *(len(r[i]) for r in body)) for i, h in enumerate(head)]
+    lines = ["  ".join(h.ljust(w) for h, w in zip(head, widths, strict=True)),
+             "  ".join("-" * w for w in widths)]
+    lines += ["  ".join(c.ljust(w) for c, w in zip(r, widths, strict=True)) for r in body]
+    return "\n".join(lines)
+
+
+def write_report(out: Path, bags: Sequence[tuple[Any, Path]], opts: Any,
+                 *, wall_time: float) -> str:
+    """Analyse ``bags`` ((RunSpec, path) pairs), write the figures and ``report.md`` into
+    ``out``, and return the plain-text comparison table."""
+    reports = [(spec, analyze_bag(path, joint=opts.joint, progress=False))
+               for spec, path in bags]
+    rows = [summarize(spec.label, (spec.kp, spec.kd, spec.kc), rep) for spec, rep in reports]
+    figs = plot_bags([path for _, path in bags], out, joint=opts.joint)
+    fig5, fig6 = out / FIGURE5, out / FIGURE6
+    shutil.move(str(figs[0]), fig5)
+    shutil.move(str(figs[1]), fig6)
+    mode = "realtime" if opts.realtime else "lockstep"
+    md = [
+        "# tentacle demo report",
+        "",
+        f"The paper's experiment (Gravagne, Rahn, Walker, ICRA 2001, Figures 5 and 6) on the "
+        f"simulated robot: setpoint steps {' -> '.join(['0'] + [f'{s:g}' for s in opts.steps_deg])}"
+        f" degrees on `{opts.joint}`, {opts.dwell:g} s per step, {mode} clock, "
+        f"rod_sim seed {opts.seed}. Wall time {wall_time:.0f} s.",
+        "",
+        "## Comparison",
+        "",
+        comparison_table(rows, markdown=True),
+        "",
+        "final vs (31): the worst over the steps of |measured final angle - (31) prediction| as "
+        "a percentage of the step. Ripple, decay, zeta and mode: the cable tension during the "
+        "largest step (ripple RMS after settling; decay from a fit of the dominant mode).",
+        "Latency: the recorder's receive time of motor_torque_cmd minus that of the joint_states "
+        "sample it answers.",
+        "",
+        f"![Figure 5]({FIGURE5})",
+        "",
+        f"![Figure 6]({FIGURE6})",
+        "",
+        "## Per run",
+        "",
+    ]
+    for spec, rep in reports:
+        md += [f"### {spec.label}: bag `{Path(rep.path).name}`", "", rep.format_markdown(), ""]
+    (out / "report.md").write_text("\n".join(md))
+    return comparison_table(rows, markdown=False)

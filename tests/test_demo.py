@@ -1,0 +1,131 @@
+"""`tentacle demo` end to end (a short variant), and its clean-up on success, failure and Ctrl-C.
+
+The demo is run as a user runs it, the `tentacle` command in its own process; it starts every
+node as a separate process in ROS domains it leases itself, under the network rule.
+"""
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from tentacle_bag.analysis import analyze_bag
+from tentacle_msgs_py.testing import executable, wait_for
+
+SHORT = ["--dwell", "2.5", "--steps", "10", "20", "0", "--start-delay", "0.5"]
+
+
+def demo_env() -> dict[str, str]:
+    env = dict(os.environ)
+    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    env["PYTHONUNBUFFERED"] = "1"
+    return env
+
+
+def started_pids(out: Path) -> dict[str, int]:
+    f = out / "logs" / "processes.txt"
+    if not f.exists():
+        return {}
+    pids = {}
+    for line in f.read_text().splitlines():
+        name, pid, _ = line.split(" ", 2)
+        pids[name] = int(pid)
+    return pids
+
+
+def gone(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return True
+    # still in the table: a zombie not yet reaped by init counts as gone
+    try:
+        return Path(f"/proc/{pid}/stat").read_text().split(") ", 1)[1][0] == "Z"
+    except (OSError, IndexError):
+        return True
+
+
+def assert_all_gone(out: Path, expected: int) -> None:
+    pids = started_pids(out)
+    assert len(pids) >= expected, pids
+    assert wait_for(lambda: all(gone(p) for p in pids.values()), timeout=10), {
+        n: p for n, p in pids.items() if not gone(p)}
+
+
+def test_short_demo_reproduces_the_paper(tmp_path):
+    out = tmp_path / "demo"
+    proc = subprocess.run([executable("tentacle"), "demo", "--out", str(out), *SHORT],
+                          env=demo_env(), capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
+    # both runs, every process stopped
+    assert_all_gone(out, expected=10)
+    assert {"kc0", "kc6br"} <= {line.split()[0] for line in proc.stdout.splitlines()
+                                if line.split() and line.split()[0] in ("kc0", "kc6br")}
+    for f in ("report.md", "figure5.png", "figure6.png"):
+        assert (out / f).stat().st_size > 1000, f
+    ripple = {}
+    for label in ("kc0", "kc6br"):
+        rep = analyze_bag(out / f"bag-{label}", joint="tip_y", progress=False)
+        assert len(rep.steps) == 3, rep.warnings
+        for s in rep.steps:
+            assert s.predicted_final_angle is not None, "gains missing from the bag's config"
+            if abs(s.predicted_final_angle) > 1e-6:
+                rel = abs(s.final_angle - s.predicted_final_angle) / abs(s.predicted_final_angle)
+                assert rel < 0.01, (label, s.index, s.final_angle, s.predicted_final_angle)
+            else:  # back to 0: within 1 % of the step
+                assert abs(s.final_angle) < 0.01 * abs(s.previous), (label, s.final_angle)
+        big = max(rep.steps, key=lambda s: abs(s.target - s.previous))
+        ripple[label] = big.tension.ripple_rms
+        # the kc run is the one the bag says it is
+        assert rep.steps[0].gains.kc == pytest.approx(0.0 if label == "kc0" else 0.003)
+    assert ripple["kc6br"] < ripple["kc0"], ripple
+
+
+def _start_demo(out: Path) -> subprocess.Popen:
+    return subprocess.Popen([executable("tentacle"), "demo", "--out", str(out), "--quiet",
+                             "--dwell", "30"], env=demo_env(), stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, start_new_session=True)
+
+
+def test_ctrl_c_stops_every_process(tmp_path):
+    out = tmp_path / "demo"
+    demo = _start_demo(out)
+    try:
+        assert wait_for(lambda: len(started_pids(out)) >= 5, timeout=120), demo.poll()
+        time.sleep(2.0)
+        demo.send_signal(signal.SIGINT)
+        _, err = demo.communicate(timeout=60)
+        assert demo.returncode == 130, err
+        assert "interrupted" in err
+        assert_all_gone(out, expected=5)
+    finally:
+        if demo.poll() is None:
+            os.killpg(demo.pid, signal.SIGKILL)
+            demo.wait()
+
+
+def test_a_dead_node_stops_the_demo_with_its_last_lines(tmp_path):
+    out = tmp_path / "demo"
+    demo = _start_demo(out)
+    try:
+        assert wait_for(lambda: len(started_pids(out)) >= 5, timeout=120), demo.poll()
+        time.sleep(1.0)
+        driver = started_pids(out)["kc0-tentacle_driver"]
+        os.kill(driver, signal.SIGKILL)
+        _, err = demo.communicate(timeout=60)
+        assert demo.returncode == 1, err
+        assert "tentacle_driver died" in err and "last lines" in err
+        assert_all_gone(out, expected=5)
+    finally:
+        if demo.poll() is None:
+            os.killpg(demo.pid, signal.SIGKILL)
+            demo.wait()
+
+
+if __name__ == "__main__":
+    sys.exit(pytest.main([__file__, "-v"]))

@@ -33,19 +33,21 @@ def paper_law(robot: RobotDescription) -> PDCLaw:
     return PDCLaw(kp=0.38, kd=0.04, kc=kc, setpoint=np.radians([5.0, -5.0, 10.0, 8.0]))
 
 
-def bench_offline(duration: float, repeats: int) -> tuple[float, np.ndarray]:
+def bench_offline(duration: float, repeats: int) -> tuple[float, float, np.ndarray]:
+    """(sim s per wall s, sim s per CPU s of this process, angles), best of ``repeats``."""
     robot = RobotDescription()
     model = RodModel(robot)
     law = paper_law(robot)
-    best = float("inf")
+    best = best_cpu = float("inf")
     res = None
     for _ in range(repeats):
         model.reset()
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         res = run_closed_loop(model, law, duration)
         best = min(best, time.perf_counter() - t0)
+        best_cpu = min(best_cpu, time.process_time() - c0)
     assert res is not None
-    return duration / best, res.angle
+    return duration / best, duration / best_cpu, res.angle
 
 
 def bench_solve_ivp(duration: float, rtol: float, atol: float) -> tuple[float, np.ndarray]:
@@ -116,9 +118,11 @@ def main() -> None:
 
     print(f"offline closed loop: 4 joints, 1 kHz, {DEFAULT_N_ELEMENTS} elements per plane, "
           f"Python PDC callable, {a.duration:g} s simulated (best of {a.repeats})")
-    speed, ang = bench_offline(a.duration, a.repeats)
+    speed, cpu_speed, ang = bench_offline(a.duration, a.repeats)
     print(f"  exact ZOH (expm)     : {speed:8.1f} x real time  ({1e6 / (speed * 1000):.2f} us "
           "per sample, model + controller + recording)")
+    print(f"  (per CPU second of this process: {cpu_speed:.1f} x; load average now "
+          f"{os.getloadavg()[0]:.1f} on {os.cpu_count()} cores)")
     ivp_speed, ivp_ang = max(
         (bench_solve_ivp(a.ivp_duration, rtol=1e-6, atol=1e-9) for _ in range(2)),
         key=lambda r: r[0],

@@ -52,7 +52,10 @@ def test_sequencer_steps_on_sim_time_and_exits(launch, rclpy_context):
     try:
         seq = launch(["setpoint_sequencer", "--ros-args", "-p", "use_sim_time:=true",
                       "-p", "joint:=tip_y", "-p", "steps_deg:=[10, 20, 0]",
-                      "-p", "dwell:=0.5", "-p", "start_delay:=0.2", "-p", "at_end:=exit"],
+                      "-p", "dwell:=0.5", "-p", "start_delay:=0.2", "-p", "at_end:=exit",
+                      # the clock starts once this test's node subscribes (default: the
+                      # controller), so no step can be lost to discovery
+                      "-p", "wait_for_node:=sequencer_test"],
                      name="setpoint_sequencer")
         assert wait_for(lambda: lis.clock_pub.get_subscription_count() > 0 or not seq.alive(),
                         60) and seq.alive(), seq.tail()

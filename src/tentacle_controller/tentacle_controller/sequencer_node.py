@@ -55,6 +55,12 @@ class SetpointSequencerNode(Node):
         at_end = self._declare("at_end", "hold", "after the last step: hold (stay up, the last "
                                "target stays latched) or exit", ParameterType.PARAMETER_STRING)
         tick = self._declare("tick", 0.01, "how often the clock is checked [s]", None)
+        self.wait_for_node = str(self._declare(
+            "wait_for_node", "pdc_controller",
+            "start the clock (start_delay) only once a node of this name subscribes to "
+            "setpoint, so no step is lost to discovery ('' = start at once)",
+            ParameterType.PARAMETER_STRING))
+        self._waiting_logged = False
 
         names = list(joints) if joints else [joint]
         self.joints = check_joint_names(names, JOINTS, what="parameter joints/joint")
@@ -106,6 +112,8 @@ class SetpointSequencerNode(Node):
         if t is None or self._done:
             return
         if not self.seq.started:
+            if not self._subscriber_ready():
+                return
             self.seq.start(t)
             return
         step = self.seq.poll(t)
@@ -125,6 +133,21 @@ class SetpointSequencerNode(Node):
             self._done = True
             self.get_logger().info(f"sequence finished at t = {self.seq.elapsed(t):.3f} s; "
                                    "exiting (at_end = exit)")
+
+    def _subscriber_ready(self) -> bool:
+        """Whether ``wait_for_node`` (if any) has matched the setpoint topic."""
+        if not self.wait_for_node:
+            return True
+        infos = self.get_subscriptions_info_by_topic(self.pub.topic_name)
+        if any(i.node_name == self.wait_for_node for i in infos):
+            if self._waiting_logged:
+                self.get_logger().info(f"{self.wait_for_node} subscribed: starting")
+            return True
+        if not self._waiting_logged:
+            self._waiting_logged = True
+            self.get_logger().info(f"waiting for {self.wait_for_node} to subscribe to "
+                                   f"{self.pub.topic_name} before starting the sequence")
+        return False
 
     def finished(self) -> bool:
         """run_node leaves its loop when an ``exit`` sequence is over."""

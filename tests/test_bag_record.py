@@ -3,6 +3,11 @@
 The publisher (tests/nodes/bag_publisher.py) logs every message it sent; sample k carries
 stamp 1000 s + k/rate and position[i] = k + i/10, so order, loss and values can be checked.
 Bags are read back with rosbags (AnyReader) and with the mcap reader.
+
+The 1 kHz tests give the publisher a keep-last depth of 1000 (``--depth``): with the contract's
+10, a recorder descheduled for a few hundred ms on this loaded machine loses samples inside DDS,
+before they reach it (measured in test_losses_before_the_recorder_are_counted and the README);
+that is the publisher's QoS, not the recorder's promise, which is about what it receives.
 """
 from __future__ import annotations
 
@@ -169,8 +174,8 @@ def finalised_count(rec) -> int:  # type: ignore[no-untyped-def]
 
 def test_sigint_keeps_everything_received(launch, tmp_path: Path) -> None:
     bag = tmp_path / "sigint"
-    pub, log, _ = start_publisher(launch, tmp_path, "--rate", "1000", "--topics",
-                                  "joint_states,cable_tension,motor_torque_cmd")
+    pub, log, _ = start_publisher(launch, tmp_path, "--rate", "1000", "--depth", "1000",
+                                  "--topics", "joint_states,cable_tension,motor_torque_cmd")
     rec = start_recorder(launch, bag)
     assert wait_for(recording(rec, "joint_states", "cable_tension", "motor_torque_cmd"), 30), \
         rec.tail()
@@ -182,6 +187,7 @@ def test_sigint_keeps_everything_received(launch, tmp_path: Path) -> None:
     sent = sent_by_topic(log)
     got = mcap_samples(bag)
     assert finalised_count(rec) == sum(len(v) for v in got.values())
+    assert "lost before reaching the recorder" not in rec.log()
     for topic in ("joint_states", "cable_tension", "motor_torque_cmd"):
         k = ks(got[NS + topic])
         assert k == list(range(k[0], k[-1] + 1)), f"{topic}: lost messages in the middle"
@@ -195,8 +201,8 @@ def test_sigint_keeps_everything_received(launch, tmp_path: Path) -> None:
 def test_sigkill_loses_at_most_a_second_and_repair_recovers(launch, tmp_path: Path,
                                                             ros_env: dict) -> None:
     bag = tmp_path / "sigkill"
-    pub, log, _ = start_publisher(launch, tmp_path, "--rate", "500", "--topics",
-                                  "joint_states,cable_tension")
+    pub, log, _ = start_publisher(launch, tmp_path, "--rate", "500", "--depth", "1000",
+                                  "--topics", "joint_states,cable_tension")
     rec = start_recorder(launch, bag)
     assert wait_for(recording(rec, "joint_states", "cable_tension"), 30), rec.tail()
     time.sleep(3.0)
@@ -226,3 +232,35 @@ def test_sigkill_loses_at_most_a_second_and_repair_recovers(launch, tmp_path: Pa
     with BagReader(bag) as br:
         assert br.json_metadata("tentacle_config"), "config record lost"
     assert np.all(np.diff([t for t, _, _ in got[NS + "joint_states"]]) >= 0)
+
+
+def test_losses_before_the_recorder_are_counted(launch, tmp_path: Path) -> None:
+    """The contract's keep-last 10 on the publisher and a recorder stopped for 0.8 s (SIGSTOP,
+    as a scheduler stall on a loaded machine): DDS drops samples before they reach the
+    recorder. They cannot be in the bag, but the recorder is told (message_lost events) and the
+    bag says exactly how many, per topic."""
+    bag = tmp_path / "stall"
+    pub, _, _ = start_publisher(launch, tmp_path, "--rate", "1000", "--topics",
+                                "joint_states,cable_tension,motor_torque_cmd")
+    rec = start_recorder(launch, bag)
+    assert wait_for(recording(rec, "joint_states", "cable_tension", "motor_torque_cmd"), 30), \
+        rec.tail()
+    time.sleep(1.0)
+    rec.signal(signal.SIGSTOP)
+    time.sleep(0.8)
+    rec.signal(signal.SIGCONT)
+    time.sleep(1.5)
+    assert rec.stop(timeout=20) == 0, rec.tail()
+    assert pub.stop() == 0
+    got = mcap_samples(bag)
+    with BagReader(bag) as r:
+        lost = r.lost_upstream()
+    total_gaps = 0
+    for topic in ("joint_states", "cable_tension", "motor_torque_cmd"):
+        k = np.array(ks(got[NS + topic]))
+        gaps = int(np.sum(np.diff(k) - 1))
+        assert np.all(np.diff(k) >= 1)
+        assert lost.get(NS + topic, 0) == gaps, (topic, lost, gaps)
+        total_gaps += gaps
+    assert total_gaps > 0, "a 0.8 s stall at 3 kHz overflowed nothing: the premise changed"
+    assert "lost before reaching the recorder" in rec.log()

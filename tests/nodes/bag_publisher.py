@@ -24,6 +24,7 @@ import threading
 import time
 
 from rclpy.node import Node
+from rclpy.qos import QoSProfile
 from sensor_msgs.msg import JointState
 
 from tentacle_msgs_py import DEFAULT_NAMESPACE, JOINTS
@@ -38,7 +39,12 @@ class Publisher(Node):
         super().__init__("bag_publisher", namespace=DEFAULT_NAMESPACE)
         self.a = a
         self.topics = [t for t in a.topics.split(",") if t]
-        self.pubs = {t: self.create_publisher(JointState, t, SAMPLE_QOS) for t in self.topics}
+        qos = SAMPLE_QOS
+        if a.depth:
+            qos = QoSProfile(history=SAMPLE_QOS.history, depth=a.depth,
+                             reliability=SAMPLE_QOS.reliability,
+                             durability=SAMPLE_QOS.durability)
+        self.pubs = {t: self.create_publisher(JointState, t, qos) for t in self.topics}
         self.sp_pub = self.create_publisher(JointState, "setpoint", SETPOINT_QOS)
         self.counts = {t: 0 for t in self.topics}
         self.counts["setpoint"] = 0
@@ -138,6 +144,8 @@ def parse(argv: list[str]) -> tuple[argparse.Namespace, list[str]]:
     p.add_argument("--log", default="")
     p.add_argument("--summary", default="")
     p.add_argument("--linger", action="store_true", help="stay up after --duration")
+    p.add_argument("--depth", type=int, default=0,
+                   help="publisher keep-last depth (default: the contract's SAMPLE_QOS)")
     p.add_argument("--wait-subscribers", type=int, default=0,
                    help="start publishing once every topic has this many subscribers")
     return p.parse_known_args(argv)

@@ -161,6 +161,7 @@ class RunData:
     series: dict[str, JointSeries]  #: "joint_states", "cable_tension", ... (short names)
     configs: list[RunConfig]
     warnings: list[str] = field(default_factory=list)
+    lost_upstream: dict[str, int] = field(default_factory=dict)
 
     def config_at(self, log_ns: int) -> RunConfig | None:
         return config_at(self.configs, log_ns)
@@ -218,7 +219,11 @@ def load_run(path: str | Path, *, namespace: str = DEFAULT_NAMESPACE,
         if not configs:
             warnings.append(f"no {RECORD_NAME} record: robot defaults used, gains unknown")
         topics = {t.name: (t.type, t.count) for t in bag.topics.values()}
-        return RunData(Path(path), bag.start_ns, bag.end_ns, topics, series, configs, warnings)
+        lost = bag.lost_upstream()
+        if lost:
+            warnings.append(f"messages lost before reaching the recorder: {lost}")
+        return RunData(Path(path), bag.start_ns, bag.end_ns, topics, series, configs, warnings,
+                       lost)
 
 
 # --- steps -----------------------------------------------------------------------------------
@@ -341,6 +346,8 @@ class RunReport:
     latency_median_ms: float | None
     latency_p99_ms: float | None
     latency_max_ms: float | None
+    #: messages DDS reported lost before they reached the recorder, per topic (not in the bag)
+    lost_before_recorder: dict[str, int] = field(default_factory=dict)
 
 
 @dataclass
@@ -440,7 +447,8 @@ def analyze_run_figures(run: RunData) -> RunReport:
     robot = run.robot()
     rate = robot.sample_rate
     if len(js) == 0:
-        return RunReport(0, rate, 0.0, 0, 0, len(cmd), 0, None, None, None)
+        return RunReport(0, rate, 0.0, 0, 0, len(cmd), 0, None, None, None,
+                         dict(run.lost_upstream))
     st = np.sort(js.stamp_ns)
     uniq = np.unique(st)
     dup = int(st.size - uniq.size)
@@ -467,7 +475,7 @@ def analyze_run_figures(run: RunData) -> RunReport:
         span = s_u[(s_u >= c0) & (s_u <= c1)]
         without = int(np.count_nonzero(~np.isin(span, cmd.stamp_ns)))
     return RunReport(int(uniq.size), rate, float((uniq[-1] - uniq[0]) / NS), missed, dup,
-                     len(cmd), without, lat_med, lat_p99, lat_max)
+                     len(cmd), without, lat_med, lat_p99, lat_max, dict(run.lost_upstream))
 
 
 def analyze_run(run: RunData, joint: str | None = None) -> BagReport:
@@ -540,9 +548,12 @@ def _format(rep: BagReport, *, markdown: bool) -> str:
         ])
     parts.append(_table(head, rows, markdown) if rows else "(no setpoint steps)")
     u = rep.run
+    lost_js = sum(n for t, n in u.lost_before_recorder.items() if t.endswith("/" + JOINT_STATES))
     run_rows = [
         ["samples", f"{u.samples} over {u.duration:.2f} s at {u.sample_rate:g} Hz"],
-        ["missed samples", f"{u.missed_samples} (gaps in joint_states stamps)"
+        ["missed samples", f"{u.missed_samples} (gaps in joint_states stamps"
+                           + (f"; {lost_js} of them lost on the way to the recorder"
+                              if lost_js else "") + ")"
                            + (f", {u.duplicate_samples} duplicates" if u.duplicate_samples
                               else "")],
         ["commands", f"{u.commands}; samples without one: {u.samples_without_command}"],

@@ -35,7 +35,9 @@ def format_info(path: str) -> str:
         lines.append(f"messages:  {bag.message_count}")
         rows = []
         for t in sorted(bag.topics.values(), key=lambda t: t.name):
-            rate = t.count / bag.duration_s if bag.duration_s > 0 and t.count > 1 else 0.0
+            span = bag.time_range(t.name)
+            rate = ((t.count - 1) / ((span[1] - span[0]) / 1e9)
+                    if span is not None and span[1] > span[0] else 0.0)
             rows.append((t.name, t.type, str(t.count), f"{rate:.1f}", t.qos_text))
         head = ("topic", "type", "count", "rate [Hz]", "offered QoS")
         widths = [max(len(h), *(len(r[i]) for r in rows)) if rows else len(h)
@@ -44,6 +46,11 @@ def format_info(path: str) -> str:
         lines.append("  ".join(h.ljust(w) for h, w in zip(head, widths, strict=True)))
         for r in rows:
             lines.append("  ".join(c.ljust(w) for c, w in zip(r, widths, strict=True)))
+        lost = bag.lost_upstream()
+        if lost:
+            lines.append("")
+            lines.append("lost before reaching the recorder (DDS message_lost events): "
+                         + ", ".join(f"{t} {n}" for t, n in sorted(lost.items())))
         recs = bag.metadata()
         names: dict[str, int] = {}
         for name, _ in recs:

@@ -73,6 +73,17 @@ def _chunk_messages(stream: IO[bytes], ci: ChunkIndex) -> list[tuple[int, int, i
     return out
 
 
+def _index_times(stream: IO[bytes], offset: int) -> list[int]:
+    """Log times in the MessageIndex record at ``offset``."""
+    stream.seek(offset)
+    head = stream.read(9 + 6)
+    if len(head) < 15 or head[0] != Opcode.MESSAGE_INDEX:
+        return []
+    (n,) = struct.unpack_from("<I", head, 11)
+    body = stream.read(n)
+    return [t for t, _ in struct.iter_unpack("<QQ", body)]
+
+
 class RawMessage(NamedTuple):
     """One message as stored: serialized CDR ``data``, times in ns."""
 
@@ -266,6 +277,64 @@ class BagReader:
         ):
             yield RawMessage(channel.topic, schema.name if schema else "", msg.log_time,
                              msg.publish_time, msg.data)
+
+    def time_range(self, topic: str) -> tuple[int, int] | None:
+        """(first, last) log time of ``topic`` [ns], from the message indexes (no message is
+        read); None if the topic has no message."""
+        first: int | None = None
+        last: int | None = None
+        for (fi, cid) in self.topics[topic].channel_ids:
+            stream = self._streams[fi]
+            chunks = [c for c in self._summaries[fi].chunk_indexes
+                      if cid in c.message_index_offsets]
+            if not chunks:
+                continue
+            lo = min(chunks, key=lambda c: c.message_start_time)
+            hi = max(chunks, key=lambda c: c.message_end_time)
+            for c, pick in ((lo, min), (hi, max)):
+                stamps = _index_times(stream, c.message_index_offsets[cid])
+                if not stamps:
+                    continue
+                v = pick(stamps)
+                if pick is min:
+                    first = v if first is None else min(first, v)
+                else:
+                    last = v if last is None else max(last, v)
+        if first is None or last is None:
+            return None
+        return first, last
+
+    @property
+    def custom_data(self) -> dict[str, str]:
+        """rosbag2 ``custom_data`` (from metadata.yaml, else the ``rosbag2`` record): our
+        recorder puts ``lost:<topic>`` there, messages DDS reported lost before they reached it.
+        """
+        info: dict[str, Any] = {}
+        if self.bag_dir is not None and (self.bag_dir / rosbag2.METADATA_FILE).is_file():
+            try:
+                info = rosbag2.read_metadata_file(self.bag_dir)
+            except (OSError, ValueError):
+                info = {}
+        if not info:
+            import yaml
+
+            for _, rec in self.metadata("rosbag2"):
+                try:
+                    info = yaml.safe_load(rec.get("serialized_metadata", "")) or {}
+                except yaml.YAMLError:
+                    info = {}
+        return {str(k): str(v) for k, v in (info.get("custom_data") or {}).items()}
+
+    def lost_upstream(self) -> dict[str, int]:
+        """topic -> messages the recorder was told it lost (``lost:<topic>`` custom data)."""
+        out = {}
+        for k, v in self.custom_data.items():
+            if k.startswith("lost:"):
+                try:
+                    out[k[5:]] = int(v)
+                except ValueError:
+                    pass
+        return out
 
     def count(self, topics: Iterable[str] | None = None) -> int:
         """How many messages ``topics`` (or all) hold, from the summary."""

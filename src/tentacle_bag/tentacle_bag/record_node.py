@@ -48,6 +48,7 @@ from typing import Any
 
 from rcl_interfaces.msg import ParameterDescriptor, ParameterEvent, ParameterType
 from rcl_interfaces.srv import GetParameters, ListParameters
+from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.node import Node
 from rclpy.parameter import parameter_value_to_python
 from rclpy.qos import (
@@ -322,6 +323,7 @@ class Recorder(Node):
         self.worker = WriterThread(self.writer, self.queue, flush_interval)
         self.worker.start()
         self.subs: dict[str, Any] = {}
+        self.lost: dict[str, int] = {}
         self._skipped: set[str] = set()
         self._closed = False
         self.config = (ConfigCollector(self, self.writer, self.get_namespace(),
@@ -377,10 +379,25 @@ class Recorder(Node):
         def on_message(data: bytes) -> None:
             append((cid, now(), data))
 
-        self.subs[name] = self.create_subscription(cls, name, on_message, qos, raw=True)
+        def on_lost(info: Any, topic: str = name) -> None:
+            self._on_lost(topic, int(info.total_count_change))
+
+        events = SubscriptionEventCallbacks(message_lost=on_lost)
+        self.subs[name] = self.create_subscription(cls, name, on_message, qos, raw=True,
+                                                   event_callbacks=events)
         self.get_logger().info(
             f"recording {name} ({type_name}, {qos.reliability.name.lower()} "
             f"{qos.durability.name.lower()}, {len(infos)} publisher(s))")
+
+    def _on_lost(self, topic: str, n: int) -> None:
+        """DDS reports samples that never reached us (the publisher's history moved on while
+        this process was not scheduled): count them and say so; they are not in the bag."""
+        self.lost[topic] = self.lost.get(topic, 0) + n
+        self.writer.custom_data[f"lost:{topic}"] = str(self.lost[topic])
+        self.get_logger().warning(
+            f"{topic}: {n} message(s) lost before reaching the recorder ({self.lost[topic]} so "
+            "far): the publisher's keep-last depth is shorter than this process's stall",
+            throttle_duration_sec=1.0)
 
     def finished(self) -> bool:
         """True if the writer thread died (disk full, ...): run_node then stops the node."""
@@ -425,6 +442,8 @@ class Recorder(Node):
         self.get_logger().info(
             f"bag {self.writer.path} finalised: {info['message_count']} messages "
             f"({late} taken at close) [{counts}]")
+        if self.lost:
+            self.get_logger().warning(f"messages lost before reaching the recorder: {self.lost}")
 
 
 def main(args: list[str] | None = None) -> None:

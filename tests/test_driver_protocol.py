@@ -124,6 +124,19 @@ def test_truncated_frame_resumes_at_the_next_frame(keep):
     assert d.stats.seq_gaps == 1 and d.stats.frames_lost == 1
 
 
+@pytest.mark.parametrize("keep", [5, 20, 47, 50, 51])
+def test_truncated_frame_whatever_the_read_chunks(keep):
+    f = frames(4)
+    stream = f[0] + f[1][:keep] + f[2] + f[3]
+    for chunk in (1, 2, 3, 7, 52, 53):
+        d = StreamDecoder()
+        out = []
+        for i in range(0, len(stream), chunk):
+            out += d.feed(stream[i : i + chunk])
+        assert [fr.seq for fr in out] == [0, 2, 3], (keep, chunk)
+        assert d.stats.truncated == 1 and d.stats.crc_errors == 0 and d.stats.resyncs == 0
+
+
 def test_cut_inside_the_header_reads_as_a_resync():
     f = frames(3)
     d = StreamDecoder()

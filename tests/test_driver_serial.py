@@ -82,9 +82,10 @@ def test_serial_link_through_the_pty_emulator(launch, probe, tmp_path):
     expect({"crc_errors": 3, "seq_gaps": 1, "frames_lost": 3})
     ctl("truncate 1 20")
     expect({"truncated_frames": 1, "seq_gaps": 1, "frames_lost": 1})
-    ctl("truncate 1 45")
+    ctl("truncate 1 51")  # one byte short: the next sync begins on its last byte
+    expect({"truncated_frames": 1, "seq_gaps": 1, "frames_lost": 1})
     ctl("garbage 7")
-    expect({"truncated_frames": 1, "resyncs": 1, "seq_gaps": 1, "frames_lost": 1})
+    expect({"resyncs": 1})
     assert driver.alive()
 
     # --- a device fault latches until ~/enable -----------------------------------------------
@@ -122,3 +123,71 @@ def test_serial_link_through_the_pty_emulator(launch, probe, tmp_path):
     ctl.close()
     assert driver.stop() == 0
     assert "Traceback" not in driver.log()
+
+
+def _read_frames(ser, decoder, seconds):
+    out = []
+    t_end = time.monotonic() + seconds
+    while time.monotonic() < t_end:
+        out += decoder.feed(ser.read(ser.in_waiting or 1))
+    return out
+
+
+def test_emulator_device_rules(tmp_path):
+    """The emulated device (no ROS): frame stream, enable, clipping, bad frames, watchdog."""
+    import struct
+
+    import serial
+
+    from tentacle_driver.emulator import DeviceEmulator
+    from tentacle_driver.protocol import (
+        CommandFrame,
+        Status,
+        StreamDecoder,
+        crc16,
+        encode_command,
+    )
+
+    link = tmp_path / "tty"
+    with DeviceEmulator(link=link, seed=0) as emu:
+        ser = serial.Serial(str(link), 921600, timeout=0.02)
+        ser.reset_input_buffer()
+        dec = StreamDecoder()
+        frames = _read_frames(ser, dec, 0.3)
+        assert len(frames) > 100
+        seqs = [f.seq for f in frames]
+        assert seqs == list(range(seqs[0], seqs[0] + len(seqs)))
+        assert all(b.t_us - a.t_us == 1000 for a, b in zip(frames, frames[1:], strict=False))
+        assert all(f.status & Status.BOOT and f.status & Status.DEVICE_WATCHDOG for f in frames)
+
+        def command(currents, enable=True, seconds=0.15):
+            t_end = time.monotonic() + seconds
+            got = []
+            while time.monotonic() < t_end:
+                ser.write(encode_command(CommandFrame(0, 0, currents, enable)))
+                got += dec.feed(ser.read(ser.in_waiting or 1))
+            return got
+
+        got = command((0.0, 0.0, 0.02, 0.0))
+        assert emu.stats()["applied_current"] == pytest.approx([0.0, 0.0, 0.02, 0.0])
+        assert got[-1].status & Status.ENABLED and not got[-1].status & Status.DEVICE_WATCHDOG
+        got = command((0.0, 0.0, 9.0, 0.0))  # beyond the 5 A amplifier limit
+        assert emu.stats()["applied_current"][TIP_Y] == 5.0
+        assert got[-1].status & Status.CURRENT_LIMITED
+        command((0.0, 0.0, 0.02, 0.0), enable=False)
+        assert emu.stats()["applied_current"] == [0.0, 0.0, 0.0, 0.0]
+        # a frame with NaN (the host never sends one; firmware must not apply it)
+        command((0.0, 0.0, 0.02, 0.0))
+        body = bytes([0x43, 25]) + struct.pack("<II4fB", 1, 0, 0.0, 0.0, float("nan"), 0.0, 1)
+        ser.write(b"\xa5\x5a" + body + struct.pack("<H", crc16(body)))
+        got = _read_frames(ser, dec, 0.05)
+        assert emu.stats()["applied_current"] == [0.0, 0.0, 0.0, 0.0]
+        assert any(f.status & Status.COMMAND_ERROR for f in got)
+        # silence: the device's own watchdog zeroes the current after 50 ms
+        command((0.0, 0.0, 0.02, 0.0))
+        assert emu.stats()["applied_current"][TIP_Y] == pytest.approx(0.02)
+        got = _read_frames(ser, dec, 0.2)
+        assert emu.stats()["applied_current"] == [0.0, 0.0, 0.0, 0.0]
+        assert got[-1].status & Status.DEVICE_WATCHDOG
+        ser.close()
+    assert not link.exists()

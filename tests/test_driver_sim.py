@@ -35,6 +35,7 @@ def start(launch, *, driver_args=(), sim_args=(), tare_samples=100):
             "-p", f"load_cell_offsets:=[{', '.join(str(o) for o in OFFSETS)}]", *sim_args],
            name="rod_sim")
     return launch(["tentacle_driver", "--ros-args", "-p", "use_sim_time:=true",
+                   "-p", "diagnostics_period:=0.5",
                    "-p", f"tare_samples:={tare_samples}", *driver_args], name="tentacle_driver")
 
 

@@ -111,14 +111,15 @@ class Probe(Node):
     def tare(self) -> Any:
         return self.call(self.tare_cli, Trigger.Request())
 
-    def latest_diag(self, after: float = 0.0) -> dict[str, Any] | None:
+    def latest_diag(self) -> dict[str, Any] | None:
         with self.lock:
             return self.diag[-1] if self.diag else None
 
     def wait_diag(self, pred: Callable[[dict[str, Any]], bool], timeout: float) -> dict[str, Any]:
-        """The first diagnostics report (new or old) that satisfies ``pred``."""
+        """The first diagnostics report published after this call that satisfies ``pred``."""
         deadline = time.monotonic() + timeout
-        seen = 0
+        with self.lock:
+            seen = len(self.diag)
         while time.monotonic() < deadline:
             with self.lock:
                 new = self.diag[seen:]

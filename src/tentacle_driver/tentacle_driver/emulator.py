@@ -44,6 +44,8 @@ from tentacle_msgs_py.errors import ContractError
 from tentacle_msgs_py.robot import RobotDescription, load_robot
 
 _I32 = 1 << 32
+#: frames the emulated UART queues while the host is not reading (then new ones are dropped)
+MAX_TX_FRAMES = 64
 
 
 def _to_i32(v: int) -> int:
@@ -83,6 +85,8 @@ class DeviceEmulator:
         self._thread: threading.Thread | None = None
         self._master: int | None = None
         self._slave: int | None = None
+        self._out: list[bytes] = []  #: frames waiting to be written (the head maybe in part)
+        self._out_pos = 0
         self.pty_path = ""
         self._decoder = StreamDecoder(accept=(TYPE_COMMAND,))
         self._seq = 0
@@ -101,7 +105,7 @@ class DeviceEmulator:
         self._rng = np.random.default_rng(seed + 7919)
         # counters
         self.frames_sent = 0
-        self.frames_dropped = 0  #: frames not written (unplugged, or the pty buffer full)
+        self.frames_dropped = 0  #: frames not sent: unplugged, or the host stopped reading
         self.commands_received = 0
         self.commands_applied = 0
         self.overruns = 0
@@ -118,6 +122,8 @@ class DeviceEmulator:
         self._master, self._slave = master, slave
         self.pty_path = os.ttyname(slave)
         self._decoder.reset()
+        self._out.clear()
+        self._out_pos = 0
         if self.link is not None:
             tmp = self.link.with_name(self.link.name + ".tmp")
             with contextlib.suppress(FileNotFoundError):
@@ -332,11 +338,29 @@ class DeviceEmulator:
             self._garbage.clear()
             self.injected["garbage"] += len(g)
             data = g + data
-        try:
-            os.write(self._master, data)
-            self.frames_sent += 1
-        except (BlockingIOError, OSError):
+        # a UART transmit queue: whole frames wait for the host to read; when the host stops
+        # reading, new frames are dropped whole (never half a frame on the wire)
+        if len(self._out) >= MAX_TX_FRAMES:
             self.frames_dropped += 1
+        else:
+            self._out.append(data)
+        self._flush()
+
+    def _flush(self) -> None:
+        while self._out and self._master is not None:
+            head = self._out[0]
+            try:
+                n = os.write(self._master, head[self._out_pos:])
+            except (BlockingIOError, InterruptedError):
+                return
+            except OSError:
+                return
+            self._out_pos += n
+            if self._out_pos < len(head):
+                return
+            self._out.pop(0)
+            self._out_pos = 0
+            self.frames_sent += 1
 
 
 # --- control socket --------------------------------------------------------------------------

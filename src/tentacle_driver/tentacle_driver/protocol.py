@@ -265,6 +265,8 @@ class StreamDecoder:
             body.release()
             if not ok:
                 inner = self._inner_header(size)
+                if inner == -1:
+                    return out  # a sync near the end: decide once its header has arrived
                 if inner is not None:
                     self.stats.truncated += 1
                     del b[:inner]
@@ -283,16 +285,19 @@ class StreamDecoder:
                 out.append(frame)
 
     def _inner_header(self, size: int) -> int | None:
-        """Offset of a valid header strictly inside the first ``size`` bytes, if any."""
+        """Offset of a valid header starting inside the first ``size`` bytes; None if there is
+        none; -1 if a sync marker (or its first byte, on the last byte) starts there but its
+        header has not fully arrived yet."""
         b = self._buf
+        if len(b) == size and b[size - 1] == 0xA5:
+            return -1
         i = 1
         while True:
             i = b.find(SYNC, i, size + 1)  # a sync may start on the last byte
             if i < 0:
                 return None
             if i + HEADER_SIZE > len(b):
-                # a sync at the very end: cannot check the header yet; treat it as a restart
-                return i
+                return -1
             if self._valid_header(i):
                 return i
             i += 1

@@ -9,8 +9,8 @@ too. Nothing here raises into the driver.
 
 Sample stamps: the device timestamp [us] mapped onto the host clock ``now_ns()`` by an offset that
 follows the fastest-arriving frames (it drops at once to a smaller host-minus-device difference
-and rises slowly, 1e-3 per frame, to follow clock drift); it restarts at every reconnect or when
-device time runs backwards (a device reset).
+and rises by at most 1 ms per second of device time, to follow clock drift); it restarts at every
+reconnect or when device time runs backwards (a device reset).
 """
 from __future__ import annotations
 
@@ -40,10 +40,16 @@ from tentacle_driver.protocol import (
 
 
 class ClockMapper:
-    """Device microseconds -> host nanoseconds (see the module docstring)."""
+    """Device microseconds -> host nanoseconds (see the module docstring).
 
-    def __init__(self, rise_gain: float = 1e-3) -> None:
-        self.rise_gain = rise_gain
+    ``offset = host - device`` follows the smallest observed difference (the least-delayed
+    frame): it drops at once to a smaller one, and rises by at most ``slew`` seconds per second of
+    device time (default 1e-3: far above crystal drift, so it follows drift, yet a late burst
+    of frames moves a stamp step by at most 0.1 %).
+    """
+
+    def __init__(self, slew: float = 1e-3) -> None:
+        self.slew = slew
         self._offset: float | None = None
         self._last_us = -1
 
@@ -53,13 +59,14 @@ class ClockMapper:
 
     def map(self, device_us: int, host_ns: int) -> int:
         if device_us < self._last_us:
-            self._offset = None
-        self._last_us = device_us
+            self._offset = None  # device time ran backwards: a reset device
         meas = float(host_ns - device_us * 1000)
         if self._offset is None or meas < self._offset:
             self._offset = meas
         else:
-            self._offset += self.rise_gain * (meas - self._offset)
+            rise = self.slew * (device_us - self._last_us) * 1000.0
+            self._offset += min(meas - self._offset, rise)
+        self._last_us = device_us
         return int(device_us * 1000 + self._offset)
 
 

@@ -81,7 +81,6 @@ class Observer:
         from tentacle_msgs_py.names import (
             DEFAULT_NAMESPACE,
             DIAGNOSTICS,
-            JOINT_STATES,
             SIM_CURRENT_CMD,
             SIM_SENSORS_RAW,
         )
@@ -92,7 +91,6 @@ class Observer:
         self.recording = False
         self.sample_t: dict[int, int] = {}
         self.cmd_t: dict[int, int] = {}
-        self.js = 0
         self.cmds = 0
         self.diag: list[dict[str, str]] = []
 
@@ -107,10 +105,6 @@ class Observer:
                 self.cmds += 1
                 self.cmd_t.setdefault(time_to_ns(msg.header.stamp), t)
 
-        def on_js(_msg: JointState) -> None:
-            if self.recording:
-                self.js += 1
-
         def on_diag(msg: DiagnosticArray) -> None:
             for st in msg.status:
                 if st.name.endswith("tentacle_driver") and self.recording:
@@ -119,7 +113,6 @@ class Observer:
         n = self.node
         n.create_subscription(JointState, SIM_SENSORS_RAW, on_raw, SAMPLE_QOS)
         n.create_subscription(JointState, SIM_CURRENT_CMD, on_cmd, SAMPLE_QOS)
-        n.create_subscription(JointState, JOINT_STATES, on_js, SAMPLE_QOS)
         n.create_subscription(DiagnosticArray, DIAGNOSTICS, on_diag, DIAGNOSTICS_QOS)
         self.ex = EventsExecutor(context=context)
         self.ex.add_node(n)
@@ -136,6 +129,14 @@ class Observer:
         self._thread.join(timeout=5)
         self.ex.shutdown(timeout_sec=1.0)
         self.node.destroy_node()
+
+
+def cpu_seconds(pid: int) -> float:
+    """utime + stime of a process [s] (Linux /proc)."""
+    import os
+
+    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
 def run_config(mode: str, seconds: float, env: dict[str, str], logdir: Path,
@@ -162,12 +163,15 @@ def run_config(mode: str, seconds: float, env: dict[str, str], logdir: Path,
         with obs.lock:
             obs.sample_t.clear()
             obs.cmd_t.clear()
-            obs.js = obs.cmds = 0
+            obs.cmds = 0
             obs.diag.clear()
         t0 = time.monotonic()
+        cpu0 = {p.name: cpu_seconds(p.pid) for p in procs}
         time.sleep(seconds)
         obs.recording = False
         dt = time.monotonic() - t0
+        cpu = {name: (cpu_seconds(p.pid) - cpu0[p.name]) / dt for p in procs
+               for name in [p.name]}
         alive = all(p.alive() for p in procs)
     finally:
         obs.close()
@@ -178,7 +182,6 @@ def run_config(mode: str, seconds: float, env: dict[str, str], logdir: Path,
     answered = lat.size / max(len(obs.sample_t), 1)
     out = {
         "sample_rate": len(obs.sample_t) / dt,
-        "js_rate": obs.js / dt,
         "command_rate": obs.cmds / dt,
         "answered": answered,
         "median": float(np.median(lat)) if lat.size else float("nan"),
@@ -186,6 +189,8 @@ def run_config(mode: str, seconds: float, env: dict[str, str], logdir: Path,
         "max": float(lat.max()) if lat.size else float("nan"),
         "alive": float(alive),
     }
+    for name, share in cpu.items():
+        out["cpu_" + name.split("_")[0]] = share
     if obs.diag:
         d = obs.diag[1:] or obs.diag
         out["driver_rate"] = statistics.median(float(x["sample_rate_hz"]) for x in d)
@@ -221,24 +226,28 @@ def main() -> int:
             drv = run_config("driver", a.seconds, env, Path(tmp), ctx)
         finally:
             rclpy.try_shutdown(context=ctx)
+    load = os.getloadavg()[0]
     print(f"tentacle_driver real-time benchmark, {a.seconds:g} s per configuration, "
-          f"ROS domain {lease.domain_id} (LOCALHOST)")
+          f"ROS domain {lease.domain_id} (LOCALHOST), {os.cpu_count()} cores, "
+          f"load average {load:.1f} at the end")
     print(f"{'':34s}{'baseline (no driver)':>22s}{'through the driver':>22s}")
     rows = [
         ("rod_sim samples [1/s]", "sample_rate", "{:.1f}"),
-        ("joint_states from driver [1/s]", "js_rate", "{:.1f}"),
         ("sim/current_cmd [1/s]", "command_rate", "{:.1f}"),
         ("samples answered [%]", "answered", "{:.1%}"),
         ("latency median [ms]", "median", "{:.3f}"),
         ("latency p99 [ms]", "p99", "{:.3f}"),
         ("latency max [ms]", "max", "{:.3f}"),
+        ("CPU rod_sim [share of a core]", "cpu_rod", "{:.0%}"),
+        ("CPU tentacle_driver", "cpu_driver", "{:.0%}"),
+        ("CPU responder", "cpu_responder", "{:.0%}"),
     ]
     for label, key, fmt in rows:
-        b = fmt.format(base[key]) if key in base and key != "js_rate" else "-"
+        b = fmt.format(base[key]) if key in base else "-"
         d = fmt.format(drv[key]) if key in drv else "-"
         print(f"{label:34s}{b:>22s}{d:>22s}")
     if "driver_rate" in drv:
-        print(f"driver /diagnostics: sample_rate {drv['driver_rate']:.1f} Hz, sample->command "
+        print(f"driver /diagnostics: joint_states {drv['driver_rate']:.1f} Hz, sample->command "
               f"latency inside the driver median {drv['driver_median']:.3f} ms, "
               f"p99 {drv['driver_p99']:.3f} ms, watchdog trips {drv['driver_trips']:.0f}")
     print(f"ratio driver / baseline: median {drv['median'] / base['median']:.2f}x, "

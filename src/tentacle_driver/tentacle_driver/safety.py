@@ -59,9 +59,11 @@ class CommandGate:
         if lim.size == 1:
             lim = np.full(len(self.joints), float(lim[0]))
         if lim.size != len(self.joints):
+            n = len(self.joints)
             raise ContractError(
-                f"torque_limit: {lim.size} values {lim.tolist()}, expected 1 or "
-                f"{len(self.joints)} (one per joint of {list(self.joints)})"
+                f"torque_limit: {lim.size} values {lim.tolist()}, expected "
+                + ("1" if n == 1 else f"1 or {n}")
+                + f" (one per joint of {list(self.joints)})"
             )
         for j, v in zip(self.joints, lim, strict=True):
             if not math.isfinite(v) or v < 0.0:

@@ -14,6 +14,7 @@ import threading
 from typing import Any
 
 import numpy as np
+from rclpy.qos import QoSProfile
 from sensor_msgs.msg import JointState
 
 from tentacle_driver.backends.base import (
@@ -28,6 +29,14 @@ from tentacle_msgs_py.convert import joint_state_to_arrays, time_to_ns
 from tentacle_msgs_py.errors import ContractError
 from tentacle_msgs_py.names import JOINTS, SIM_CURRENT_CMD, SIM_SENSORS_RAW
 from tentacle_msgs_py.qos import SAMPLE_QOS
+
+#: The raw sample subscription keeps only the newest sample: a driver that falls behind (a loaded
+#: machine) answers the current sample instead of working through a queue of stale ones (which
+#: cost 5-10 ms of latency in bench/bench_driver.py); the samples it misses are lost either way.
+RAW_SAMPLE_QOS = QoSProfile(
+    history=SAMPLE_QOS.history, depth=1, reliability=SAMPLE_QOS.reliability,
+    durability=SAMPLE_QOS.durability,
+)
 
 
 class SimBackend(Backend):
@@ -52,7 +61,7 @@ class SimBackend(Backend):
         self._on_sample = on_sample
         self._pub = self._node.create_publisher(JointState, SIM_CURRENT_CMD, SAMPLE_QOS)
         self._sub = self._node.create_subscription(
-            JointState, SIM_SENSORS_RAW, self._on_raw, SAMPLE_QOS
+            JointState, SIM_SENSORS_RAW, self._on_raw, RAW_SAMPLE_QOS
         )
 
     def _on_raw(self, msg: JointState) -> None:

@@ -173,7 +173,7 @@ def cpu_ticks(pid: int) -> int:
     return int(fields[11]) + int(fields[12])  # utime + stime
 
 
-def live(duration: float, work: Path) -> int:
+def live(duration: float, work: Path, depth: int) -> int:
     from tentacle_bag.cdr import decode_joint_state
     from tentacle_bag.reader import BagReader
     from tentacle_msgs_py.process import DomainLease, NodeProcess, ros_env, wait_for
@@ -197,7 +197,8 @@ def live(duration: float, work: Path) -> int:
             summary = work / "pub.json"
             pub = NodeProcess([sys.executable, str(NODES / "bag_publisher.py"), "--rate", "1000",
                                "--duration", str(duration), "--topics", ",".join(TOPICS),
-                               "--summary", str(summary), "--wait-subscribers", "2"],
+                               "--summary", str(summary), "--wait-subscribers", "2"]
+                              + (["--depth", str(depth)] if depth else []),
                               env, work, name="pub")
             procs.append(pub)
             if not wait_for(lambda: all(f"recording {t} " in rec.log() for t in full), 60):
@@ -245,6 +246,7 @@ def live(duration: float, work: Path) -> int:
             last[t] = k
         size = sum(f.stat().st_size for f in r.files)
         span = r.duration_s
+        lost = r.lost_upstream()
     total_sent = sum(sent[t] for t in TOPICS)
     total_rec = sum(recorded.values())
     print(f"{'topic':20} {'sent':>9} {'recorded':>9} {'drops':>6} {'gaps':>5} {'baseline':>9}")
@@ -259,7 +261,9 @@ def live(duration: float, work: Path) -> int:
           f"{total_rec / span:.0f} msg/s, {size / span / 1e3:.1f} kB/s on disk "
           f"({total_rec * len(sample_message()) / span / 1e3:.1f} kB/s of messages)")
     drops = total_sent - total_rec
-    print(f"DROPS: {drops} of {total_sent}" + ("" if not gaps else f", gaps {gaps}"))
+    print(f"publisher keep-last depth: {depth or 'the contract SAMPLE_QOS (10)'}")
+    print(f"DROPS: {drops} of {total_sent}" + ("" if not gaps else f", gaps {gaps}")
+          + (f"; DDS reported lost before reaching the recorder: {lost}" if lost else ""))
     return 0 if drops == 0 and not gaps else 1
 
 
@@ -270,6 +274,8 @@ def main() -> int:
     ap.add_argument("--offline-only", action="store_true")
     ap.add_argument("--live-only", action="store_true")
     ap.add_argument("--keep", action="store_true", help="keep the work directory")
+    ap.add_argument("--publisher-depth", type=int, default=0,
+                    help="publisher keep-last depth (default: the contract's SAMPLE_QOS, 10)")
     a = ap.parse_args()
     work = Path(tempfile.mkdtemp(prefix="bench_record."))
     try:
@@ -277,7 +283,7 @@ def main() -> int:
         if not a.live_only:
             offline(a.messages, work)
         if not a.offline_only:
-            rc = live(a.duration, work)
+            rc = live(a.duration, work, a.publisher_depth)
         return rc
     finally:
         if a.keep:

@@ -9,12 +9,17 @@
 
   <exec_depend>tentacle_msgs_py</exec_depend>
   <exec_depend>rclpy</exec_depend>
+  <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>rosgraph_msgs</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
+  <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>python3-tqdm</exec_depend>
+  <exec_depend>python3-zstandard</exec_depend>
+  <!-- mcap (the MCAP writer and reader) and rosbags (CDR types, a second reader) come from
+       PyPI, pinned in requirements.txt: pip install mcap==1.6.0 rosbags==0.11.9 -->
 
   <test_depend>python3-pytest</test_depend>
 

@@ -533,7 +533,7 @@ def _format(rep: BagReport, *, markdown: bool) -> str:
         mode = t.mode if t is not None else None
         rows.append([
             s.joint,
-            f"{s.previous * deg:.1f}->{s.target * deg:.1f}",
+            f"{round(s.previous * deg, 1) + 0.0:.1f}->{round(s.target * deg, 1) + 0.0:.1f}",
             _f(r.rise_time, ".3f"),
             _f(r.overshoot, ".1f"),
             _f(r.settling_time, ".3f") if r.settled else "not settled",

@@ -6,7 +6,7 @@ Parameters:
 ``rate``          playback speed factor (2.0 = twice as fast)
 ``start_offset``  [s] skip the first seconds of the bag (latched topics still get their last
                   message from before the offset, published at the start)
-``topics``        only these topics (full names; empty = all)
+``topics``        only these topics (full names; not set = all)
 ``loop``          start over at the end, until SIGINT
 ``clock``         publish /clock (rosgraph_msgs/Clock) with the bag's time (log time)
 ``clock_rate``    [Hz] /clock publishing rate; 0 = one /clock per message
@@ -31,8 +31,10 @@ import time
 from collections.abc import Iterator
 from typing import Any
 
-from rcl_interfaces.msg import ParameterDescriptor, ParameterType
+from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.exceptions import ParameterUninitializedException
 from rclpy.node import Node
+from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from tentacle_bag.errors import BagError
@@ -78,10 +80,13 @@ class Player(Node):
         self.start_offset = float(self.declare_parameter(
             "start_offset", 0.0, float_descriptor("[s] skip the bag's first seconds", 0.0, 1e9,
                                                   read_only=True)).value)
-        topics = list(self.declare_parameter(
-            "topics", [""], ParameterDescriptor(
-                description="topics to play (empty: all)",
-                type=ParameterType.PARAMETER_STRING_ARRAY, **ro)).value)
+        # declared by type only: rclpy cannot give a string array an empty default
+        self.declare_parameter("topics", Parameter.Type.STRING_ARRAY, ParameterDescriptor(
+            description="topics to play (not set: all)", **ro))
+        try:
+            topics = list(self.get_parameter("topics").value)
+        except ParameterUninitializedException:
+            topics = []
         self.loop = bool(self.declare_parameter(
             "loop", False, ParameterDescriptor(description="start over at the end", **ro)).value)
         self.clock = bool(self.declare_parameter(

@@ -73,7 +73,7 @@ def _joint(runs: Sequence[RunData], joint: str | None) -> str:
 
 
 def plot_boundary_error(bags: Sequence[str | Path | RunData], out: str | Path,
-                        joint: str | None = None) -> Path:
+                        joint: str | None = None, filename: str = FIG5) -> Path:
     """Figure 5: boundary-angle error over the steps, bags overlaid. Returns the PNG path."""
     runs = _as_runs(bags)
     joint = _joint(runs, joint)
@@ -110,7 +110,7 @@ def plot_boundary_error(bags: Sequence[str | Path | RunData], out: str | Path,
     ax.grid(True, alpha=0.3)
     ax.legend(fontsize=8, loc="best")
     fig.tight_layout()
-    path = Path(out) / FIG5
+    path = Path(out) / filename
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path)
     plt.close(fig)
@@ -118,7 +118,7 @@ def plot_boundary_error(bags: Sequence[str | Path | RunData], out: str | Path,
 
 
 def plot_tension_large_step(bags: Sequence[str | Path | RunData], out: str | Path,
-                            joint: str | None = None) -> Path:
+                            joint: str | None = None, filename: str = FIG6) -> Path:
     """Figure 6: cable tension during each bag's largest step, overlaid. Returns the PNG path."""
     runs = _as_runs(bags)
     joint = _joint(runs, joint)
@@ -148,7 +148,7 @@ def plot_tension_large_step(bags: Sequence[str | Path | RunData], out: str | Pat
     ax.grid(True, alpha=0.3)
     ax.legend(fontsize=8, loc="best")
     fig.tight_layout()
-    path = Path(out) / FIG6
+    path = Path(out) / filename
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path)
     plt.close(fig)
@@ -156,7 +156,9 @@ def plot_tension_large_step(bags: Sequence[str | Path | RunData], out: str | Pat
 
 
 def plot_bags(bags: Sequence[str | Path | RunData], out: str | Path,
-              joint: str | None = None) -> list[Path]:
-    """Both figures for ``bags`` (paths or :class:`RunData`) into directory ``out``."""
+              joint: str | None = None, names: tuple[str, str] = (FIG5, FIG6)) -> list[Path]:
+    """Both figures for ``bags`` (paths or :class:`RunData`) into directory ``out``
+    (file names ``names``); returns their paths."""
     runs = _as_runs(bags)
-    return [plot_boundary_error(runs, out, joint), plot_tension_large_step(runs, out, joint)]
+    return [plot_boundary_error(runs, out, joint, names[0]),
+            plot_tension_large_step(runs, out, joint, names[1])]

@@ -192,7 +192,7 @@ class ConfigCollector:
             fqn = (ns.rstrip("/") + "/" + name) if ns != "/" else "/" + name
             if fqn == self.own_fqn or fqn in self.params or fqn in self._pending:
                 continue
-            if self._tries.get(fqn, 0) >= 20:
+            if self._tries.get(fqn, 0) >= 240:  # ~2 min of polls: a node without services
                 continue
             self._query(fqn)
         if self._dirty and time.monotonic() - self._changed_at >= self.debounce:

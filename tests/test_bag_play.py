@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import json
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -110,3 +111,25 @@ def test_rate_offset_and_topic_filter(launch, tmp_path: Path) -> None:
     assert (recv[-1] - recv[0]) / 1e9 == pytest.approx((expected[-1] - expected[0]) / 2e9,
                                                        rel=0.05)
     assert arrivals(out, SP_TOPIC) == []  # filtered out
+
+
+def test_loop_starts_over_until_stopped(launch, tmp_path: Path) -> None:
+    bag = tmp_path / "short"
+    logs = write_timing_bag(bag, 40)  # about 0.45 s
+    out = tmp_path / "heard.jsonl"
+    listener = launch([sys.executable, str(NODES / "bag_listener.py"), str(out), JS_TOPIC],
+                      name="listener")
+    assert wait_for(lambda: "listening" in listener.log(), timeout=30), listener.tail()
+    player = launch(["tentacle_play", "--ros-args", "-p", f"bag:={bag}", "-p", "loop:=true",
+                     "-p", "delay:=0.5", "-p", "wait_for_subscribers:=1",
+                     "-p", f"topics:=[{JS_TOPIC}]"], name="tentacle_play")
+    time.sleep(4.0)
+    assert player.alive(), "a looping player must not finish by itself"
+    assert player.stop() == 0
+    assert listener.stop() == 0
+    stamps = [m["stamp"] for m in arrivals(out, JS_TOPIC)]
+    one = [k * 1_000_000 for k in range(len(logs))]
+    assert len(stamps) >= 3 * len(one)
+    # whole passes in order, each the recorded sequence
+    n = len(stamps) // len(one) * len(one)
+    assert stamps[:n] == one * (n // len(one))

@@ -172,7 +172,8 @@ def finalised_count(rec) -> int:  # type: ignore[no-untyped-def]
     return int(m.group(1))
 
 
-def test_sigint_keeps_everything_received(launch, tmp_path: Path) -> None:
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
+def test_signal_keeps_everything_received(launch, tmp_path: Path, sig: int) -> None:
     bag = tmp_path / "sigint"
     pub, log, _ = start_publisher(launch, tmp_path, "--rate", "1000", "--depth", "1000",
                                   "--topics", "joint_states,cable_tension,motor_torque_cmd")
@@ -181,7 +182,7 @@ def test_sigint_keeps_everything_received(launch, tmp_path: Path) -> None:
         rec.tail()
     time.sleep(3.0)
     t_sig = time.time_ns()
-    rec.signal(signal.SIGINT)
+    rec.signal(sig)
     assert rec.wait(30) == 0, rec.tail()
     assert pub.stop() == 0
     sent = sent_by_topic(log)

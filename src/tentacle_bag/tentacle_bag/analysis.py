@@ -284,7 +284,7 @@ def find_steps(run: RunData, joint: str | None = None, *,
 def effective_kp(robot: RobotDescription, joint: str, gains: Gains) -> float:
     """(23): ``Kp = a kp / (kc + b/r)`` [N m/rad] at the backbone."""
     act = robot.actuator(joint)
-    return act.cable_offset * gains.kp / (gains.kc + act.tension_lever)
+    return float(act.cable_offset * gains.kp / (gains.kc + act.tension_lever))
 
 
 def predicted_final_angle(robot: RobotDescription, joint: str, gains: Gains,
@@ -292,7 +292,7 @@ def predicted_final_angle(robot: RobotDescription, joint: str, gains: Gains,
     """(31): ``y'(s) = y'_d - y'_d / (1 + Kp s / EI)`` [rad]."""
     s = robot.station_position(joint)
     kp = effective_kp(robot, joint, gains)
-    return target - target / (1.0 + kp * s / robot.rod.bending_stiffness)
+    return float(target - target / (1.0 + kp * s / robot.rod.bending_stiffness))
 
 
 @dataclass
@@ -369,7 +369,8 @@ class BagReport:
         for s, rep in zip(d["steps"], self.steps, strict=True):
             s["final_vs_prediction"] = rep.final_vs_prediction
         d["topics"] = {k: {"type": v[0], "count": v[1]} for k, v in self.topics.items()}
-        return _clean(d)
+        out: dict[str, Any] = _clean(d)
+        return out
 
     def format_table(self) -> str:
         """Plain-text tables for a terminal."""

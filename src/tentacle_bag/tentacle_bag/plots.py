@@ -96,7 +96,9 @@ def plot_boundary_error(bags: Sequence[str | Path | RunData], out: str | Path,
         ax.plot((st[ok] - t0) / NS, err, color=color, lw=0.9, label=run_label(run, joint))
         for s in steps:
             cfg = run.config_at(s.log_ns)
-            g = cfg.gains(joint) if cfg is not None else None
+            if cfg is None:
+                continue
+            g = cfg.gains(joint)
             if g is None:
                 continue
             pred = (predicted_final_angle(cfg.robot(), joint, g, s.target) - s.target) * DEG

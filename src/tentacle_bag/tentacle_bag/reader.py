@@ -192,8 +192,8 @@ class BagReader:
                 self.schemas.append((sch.name, sch.encoding, bytes(sch.data)))
                 seen_schemas.add(sch.name)
         for cid, ch in summary.channels.items():
-            sch = summary.schemas.get(ch.schema_id)
-            type_name = sch.name if sch is not None else ""
+            chs = summary.schemas.get(ch.schema_id)
+            type_name = chs.name if chs is not None else ""
             info = self.topics.get(ch.topic)
             if info is None:
                 info = TopicInfo(

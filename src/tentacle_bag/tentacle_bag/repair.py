@@ -75,6 +75,16 @@ class RepairReport:
         return "\n".join(lines)
 
 
+def _bytes_bar(total: int, desc: str) -> Any:
+    """A tqdm bar over bytes on a terminal for files over 8 MiB; a silent stand-in otherwise."""
+    import sys
+
+    from tqdm import tqdm
+
+    return tqdm(total=total, desc=desc, unit="B", unit_scale=True, leave=False,
+                disable=not (sys.stderr.isatty() and total > 8 * 2**20))
+
+
 def _is_intact(path: Path) -> bool:
     try:
         with BagReader(path):
@@ -92,12 +102,13 @@ def _salvage(src: Path, dst: Path) -> FileRepair:
     items: list[Any] = []  # Message, Metadata, Attachment in file order
     compression = ""
     size = src.stat().st_size
-    with open(src, "rb") as f:
+    with open(src, "rb") as f, _bytes_bar(size, f"reading {src.name}") as bar:
         reader = StreamReader(f, skip_magic=False, emit_chunks=True,
                               record_size_limit=size + 1)
         good_until = 0
         try:
             for rec in reader.records:
+                bar.update(f.tell() - bar.n)
                 if isinstance(rec, Header):
                     header = rec
                 elif isinstance(rec, Chunk):
@@ -161,9 +172,9 @@ def _salvage(src: Path, dst: Path) -> FileRepair:
         for cid, c in sorted(channels.items()):
             if cid not in channel_ids:
                 continue
-            s = schemas.get(c.schema_id)
+            sch = schemas.get(c.schema_id)
             topics.append(rosbag2.TopicEntry(
-                c.topic, s.name if s else "", counts.get(channel_ids[cid], 0),
+                c.topic, sch.name if sch else "", counts.get(channel_ids[cid], 0),
                 rosbag2.parse_qos_profiles(c.metadata.get("offered_qos_profiles", "")),
                 c.metadata.get("topic_type_hash", ""), c.message_encoding))
         start = min(times) if times else 0
@@ -172,7 +183,7 @@ def _salvage(src: Path, dst: Path) -> FileRepair:
             topics, [rosbag2.FileEntry(src.name, start, end - start, rep.messages)],
             custom_data={"repaired_by": "tentacle bag repair"})
         w.add_metadata("rosbag2", {"serialized_metadata": rosbag2.dump_information(info)})
-        w.finish()
+        w.finish()  # type: ignore[no-untyped-call]
     return rep
 
 

@@ -73,8 +73,8 @@ def dump_qos_profiles(profiles: Sequence[Mapping[str, Any]]) -> str:
     """The ``offered_qos_profiles`` YAML string ("" for none)."""
     if not profiles:
         return ""
-    return yaml.safe_dump([dict(p) for p in profiles], sort_keys=False,
-                          default_flow_style=False).strip()
+    return str(yaml.safe_dump([dict(p) for p in profiles], sort_keys=False,
+                              default_flow_style=False)).strip()
 
 
 def parse_qos_profiles(text: str | Sequence[Mapping[str, Any]] | None) -> list[dict[str, Any]]:
@@ -189,7 +189,8 @@ def bag_information(
 
 def dump_information(info: Mapping[str, Any]) -> str:
     """YAML text of the bag information (the ``serialized_metadata`` of the MCAP record)."""
-    return yaml.safe_dump(dict(info), sort_keys=False, default_flow_style=False, width=100000)
+    return str(yaml.safe_dump(dict(info), sort_keys=False, default_flow_style=False,
+                              width=100000))
 
 
 def write_metadata_file(bag_dir: str | Path, info: Mapping[str, Any]) -> Path:

@@ -202,7 +202,7 @@ class BagWriter:
         with self._lock:
             if self.closed:
                 return
-            self._writer.flush()
+            self._writer.flush()  # type: ignore[no-untyped-call]
             if self._fsync:
                 os.fsync(self._stream.fileno())
 
@@ -234,7 +234,7 @@ class BagWriter:
             info = self.information()
             self._writer.add_metadata(
                 "rosbag2", {"serialized_metadata": rosbag2.dump_information(info)})
-            self._writer.finish()
+            self._writer.finish()  # type: ignore[no-untyped-call]
             self._stream.flush()
             if self._fsync:
                 os.fsync(self._stream.fileno())

@@ -48,7 +48,13 @@ from tentacle_msgs_py.names import (
     MOTOR_TORQUE_CMD,
     SETPOINT,
 )
-from tentacle_msgs_py.qos import DIAGNOSTICS_QOS, SAMPLE_QOS, SETPOINT_QOS, STATE_QOS
+from tentacle_msgs_py.qos import (
+    DIAGNOSTICS_QOS,
+    SAMPLE_PUBLISHER_QOS,
+    SAMPLE_QOS,
+    SETPOINT_QOS,
+    STATE_QOS,
+)
 from tentacle_msgs_py.ros_params import (
     declare_joints,
     declare_robot_description,
@@ -132,7 +138,8 @@ class PdcControllerNode(Node):
         self._compute_ns: deque[int] = deque(maxlen=2000)
         self._pending_gains: dict[str, PdcGains] = {}
 
-        self.cmd_pub = self.create_publisher(JointState, MOTOR_TORQUE_CMD, SAMPLE_QOS)
+        self.cmd_pub = self.create_publisher(JointState, MOTOR_TORQUE_CMD,
+                                             SAMPLE_PUBLISHER_QOS)
         self.state_pub = self.create_publisher(JointState, CONTROLLER_STATE, STATE_QOS)
         self.diag_pub = self.create_publisher(DiagnosticArray, DIAGNOSTICS, DIAGNOSTICS_QOS)
         sample_qos = QoSProfile(depth=depth, history=SAMPLE_QOS.history,

@@ -34,7 +34,7 @@ from tentacle_msgs_py.names import (
     JOINT_STATES,
     MOTOR_TORQUE_CMD,
 )
-from tentacle_msgs_py.qos import DIAGNOSTICS_QOS, SAMPLE_QOS
+from tentacle_msgs_py.qos import DIAGNOSTICS_QOS, SAMPLE_PUBLISHER_QOS, SAMPLE_QOS
 from tentacle_msgs_py.ros_params import (
     declare_joints,
     declare_robot_description,
@@ -143,8 +143,8 @@ class DriverNode(Node):
         self._watchdog_log = Throttle(1.0)
         self._latest_stamp = 0
 
-        self._js_pub = self.create_publisher(JointState, JOINT_STATES, SAMPLE_QOS)
-        self._ft_pub = self.create_publisher(JointState, CABLE_TENSION, SAMPLE_QOS)
+        self._js_pub = self.create_publisher(JointState, JOINT_STATES, SAMPLE_PUBLISHER_QOS)
+        self._ft_pub = self.create_publisher(JointState, CABLE_TENSION, SAMPLE_PUBLISHER_QOS)
         self._diag_pub = self.create_publisher(DiagnosticArray, DIAGNOSTICS, DIAGNOSTICS_QOS)
         self._js_msg = JointState(name=list(self.joints))
         self._ft_msg = JointState(name=list(self.joints))

@@ -7,13 +7,12 @@ the same figures.
 from __future__ import annotations
 
 import math
-import shutil
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from tentacle_bag.analysis import BagReport, analyze_bag
+from tentacle_bag.analysis import BagReport, analyze_run, load_run
 from tentacle_bag.plots import plot_bags
 
 DEG = 180.0 / math.pi
@@ -42,7 +41,14 @@ class RunSummary:
 
 
 def summarize(label: str, gains: tuple[float, float, float], rep: BagReport) -> RunSummary:
-    """Reduce a :class:`BagReport` to the comparison figures."""
+    """Reduce a :class:`BagReport` to the comparison figures.
+
+    The gains shown are the ones the bag's configuration record says the controller ran with
+    (what was asked for, ``gains``, only when the bag does not say).
+    """
+    recorded = next((s.gains for s in rep.steps if s.gains is not None), None)
+    if recorded is not None:
+        gains = (recorded.kp, recorded.kd, recorded.kc)
     errs, settle, unsettled = [], [], 0
     for s in rep.steps:
         step = abs(s.target - s.previous)
@@ -100,13 +106,10 @@ def write_report(out: Path, bags: Sequence[tuple[Any, Path]], opts: Any,
                  *, wall_time: float) -> str:
     """Analyse ``bags`` ((RunSpec, path) pairs), write the figures and ``report.md`` into
     ``out``, and return the plain-text comparison table."""
-    reports = [(spec, analyze_bag(path, joint=opts.joint, progress=False))
-               for spec, path in bags]
+    runs = [(spec, load_run(path, progress=False)) for spec, path in bags]  # each bag read once
+    reports = [(spec, analyze_run(run, opts.joint)) for spec, run in runs]
     rows = [summarize(spec.label, (spec.kp, spec.kd, spec.kc), rep) for spec, rep in reports]
-    figs = plot_bags([path for _, path in bags], out, joint=opts.joint)
-    fig5, fig6 = out / FIGURE5, out / FIGURE6
-    shutil.move(str(figs[0]), fig5)
-    shutil.move(str(figs[1]), fig6)
+    plot_bags([run for _, run in runs], out, joint=opts.joint, names=(FIGURE5, FIGURE6))
     mode = "realtime" if opts.realtime else "lockstep"
     md = [
         "# tentacle demo report",

@@ -137,6 +137,6 @@ def write_report(out: Path, bags: Sequence[tuple[Any, Path]], opts: Any,
         "",
     ]
     for spec, rep in reports:
-        md += [f"### {spec.label}: bag `{Path(rep.path).name}`", "", rep.format_markdown(), ""]
+        md += [f"Run **{spec.label}**:", "", rep.format_markdown(), ""]
     (out / "report.md").write_text("\n".join(md))
     return comparison_table(rows, markdown=False)

@@ -248,9 +248,8 @@ def boundary_energy(
     kp = check_finite_array(Kp, what="Kp [N m/rad]")
     jeff = check_finite_array(Jeff, what="Jeff [kg m^2]")
     v = 0.5 * kp * e * e + 0.5 * jeff * w * w  # (25) boundary terms
-    extras = (tension, cable_offset, EI, station)
-    if any(x is not None for x in extras):
-        if any(x is None for x in extras):
+    if tension is not None or cable_offset is not None or EI is not None or station is not None:
+        if tension is None or cable_offset is None or EI is None or station is None:
             raise ContractError(
                 "boundary_energy: the strain estimate needs tension, cable_offset, EI and station"
             )

@@ -289,7 +289,10 @@ class PdcControllerNode(Node):
                 f"samples carry none of {list(self.joints)} in both joint_states and "
                 "cable_tension; not commanding", throttle_duration_sec=1.0)
             return
-        now = self.get_clock().now().nanoseconds
+        # The later of the node clock and the sample's stamp: under use_sim_time a sample can
+        # arrive before the first /clock (node clock still 0), and the clock's later jump to
+        # the simulated time must not read as a stale gap.
+        now = max(self.get_clock().now().nanoseconds, stamp)
         self.last_sample_clock_ns = now
         if self.stale:
             self._resume(now)

@@ -29,22 +29,13 @@ from rosbags.highlevel import AnyReader
 from tentacle_bag.cdr import decode_joint_state
 from tentacle_bag.errors import BagError
 from tentacle_bag.reader import BagReader
-from tentacle_msgs_py.testing import executable, wait_for
+from tentacle_msgs_py.testing import executable, read_jsonl, wait_for
 
 pytestmark = pytest.mark.ros
 NODES = Path(__file__).parent / "nodes"
 NS = "/tentacle/"
 
 
-def read_jsonl(path: Path) -> list[dict]:
-    out = []
-    if path.exists():
-        for line in path.read_text().splitlines():
-            try:
-                out.append(json.loads(line))
-            except json.JSONDecodeError:  # a half-written last line
-                pass
-    return out
 
 
 def sent_by_topic(log: Path) -> dict[str, dict[int, dict]]:

@@ -1,7 +1,6 @@
 """The rod_sim node in its own process (network rule through the launch fixture)."""
 from __future__ import annotations
 
-import json
 import math
 import sys
 import time
@@ -10,22 +9,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from tentacle_msgs_py.testing import wait_for
+from tentacle_msgs_py.testing import read_jsonl, wait_for
 
 NODES = Path(__file__).parent / "nodes"
 pytestmark = pytest.mark.ros
 
 
-def read_jsonl(path: Path) -> list[dict]:
-    if not path.exists():
-        return []
-    out = []
-    for line in path.read_text().splitlines():
-        try:
-            out.append(json.loads(line))
-        except json.JSONDecodeError:  # a half-written last line
-            pass
-    return out
 
 
 def test_realtime_raw_topic_rate_and_units(launch, tmp_path):

@@ -1,23 +1,12 @@
 """Two nodes in two processes exchange JointState on joint_states over real DDS (network rule)."""
-import json
 import sys
 from pathlib import Path
 
-from tentacle_msgs_py.testing import wait_for
+from tentacle_msgs_py.testing import read_jsonl, wait_for
 
 NODES = Path(__file__).parent / "nodes"
 
 
-def read_lines(path: Path) -> list[dict]:
-    if not path.exists():
-        return []
-    out = []
-    for line in path.read_text().splitlines():
-        try:
-            out.append(json.loads(line))
-        except json.JSONDecodeError:  # the last line may be half-written
-            pass
-    return out
 
 
 def test_joint_state_crosses_processes(launch, ros_env, tmp_path):
@@ -25,14 +14,14 @@ def test_joint_state_crosses_processes(launch, ros_env, tmp_path):
     out = tmp_path / "heard.jsonl"
     listener = launch([sys.executable, str(NODES / "js_listener.py"), str(out)], name="listener")
     talker = launch([sys.executable, str(NODES / "js_talker.py")], name="talker")
-    assert wait_for(lambda: len(read_lines(out)) >= 50, timeout=30), (
-        f"listener heard {len(read_lines(out))} messages\n{talker.tail()}\n{listener.tail()}"
+    assert wait_for(lambda: len(read_jsonl(out)) >= 50, timeout=30), (
+        f"listener heard {len(read_jsonl(out))} messages\n{talker.tail()}\n{listener.tail()}"
     )
     assert talker.alive() and listener.alive()
     # SIGINT stops both cleanly (exit 0) through their own handlers
     assert talker.stop() == 0
     assert listener.stop() == 0
-    msgs = read_lines(out)
+    msgs = read_jsonl(out)
     seqs = [round(m["position"][0]) for m in msgs]
     assert seqs == sorted(seqs) and len(set(seqs)) == len(seqs)
     for m in msgs:

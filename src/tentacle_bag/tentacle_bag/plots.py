@@ -72,6 +72,21 @@ def _joint(runs: Sequence[RunData], joint: str | None) -> str:
     raise BagError("no setpoint steps in any bag: nothing to plot")
 
 
+def _save(plt: Any, fig: Any, ax: Any, path: Path, *, xlabel: str, ylabel: str,
+          title: str) -> Path:
+    """Label, grid, legend, write ``path`` (creating its folder) and close the figure."""
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel(ylabel)
+    ax.set_title(title)
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=8, loc="best")
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path)
+    plt.close(fig)
+    return path
+
+
 def plot_boundary_error(bags: Sequence[str | Path | RunData], out: str | Path,
                         joint: str | None = None, filename: str = FIG5) -> Path:
     """Figure 5: boundary-angle error over the steps, bags overlaid. Returns the PNG path."""
@@ -106,17 +121,10 @@ def plot_boundary_error(bags: Sequence[str | Path | RunData], out: str | Path,
                       linestyles="dashed", lw=1.0)
     ax.plot([], [], "k--", lw=1.0, label="steady-state error predicted by (31)")
     ax.axhline(0.0, color="0.6", lw=0.6)
-    ax.set_xlabel("time since the first step [s]")
-    ax.set_ylabel(f"boundary-angle error y'-y'_d of {joint} [deg]")
-    ax.set_title("Boundary-angle error over consecutive setpoint steps (cf. paper, Fig. 5)")
-    ax.grid(True, alpha=0.3)
-    ax.legend(fontsize=8, loc="best")
-    fig.tight_layout()
-    path = Path(out) / filename
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path)
-    plt.close(fig)
-    return path
+    return _save(plt, fig, ax, Path(out) / filename,
+                 xlabel="time since the first step [s]",
+                 ylabel=f"boundary-angle error y'-y'_d of {joint} [deg]",
+                 title="Boundary-angle error over consecutive setpoint steps (cf. paper, Fig. 5)")
 
 
 def plot_tension_large_step(bags: Sequence[str | Path | RunData], out: str | Path,
@@ -144,17 +152,10 @@ def plot_tension_large_step(bags: Sequence[str | Path | RunData], out: str | Pat
         plt.close(fig)
         raise BagError("no bag has both setpoint steps and cable_tension: no Figure 6")
     ax.axvline(0.0, color="0.6", lw=0.6)
-    ax.set_xlabel("time since the step [s]")
-    ax.set_ylabel(f"cable tension F of {joint} [N]")
-    ax.set_title("Cable tension during the large step (cf. paper, Fig. 6)")
-    ax.grid(True, alpha=0.3)
-    ax.legend(fontsize=8, loc="best")
-    fig.tight_layout()
-    path = Path(out) / filename
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path)
-    plt.close(fig)
-    return path
+    return _save(plt, fig, ax, Path(out) / filename,
+                 xlabel="time since the step [s]",
+                 ylabel=f"cable tension F of {joint} [N]",
+                 title="Cable tension during the large step (cf. paper, Fig. 6)")
 
 
 def plot_bags(bags: Sequence[str | Path | RunData], out: str | Path,

@@ -184,6 +184,23 @@ class NodeProcess:
         self.stop()
 
 
+def read_jsonl(path: str | Path) -> list[dict[str, object]]:
+    """The records of a JSON-lines file a node process is still writing (a half-written last
+    line is skipped; a missing file is empty)."""
+    import json
+
+    p = Path(path)
+    if not p.exists():
+        return []
+    out = []
+    for line in p.read_text().splitlines():
+        try:
+            out.append(json.loads(line))
+        except json.JSONDecodeError:
+            pass
+    return out
+
+
 def wait_for(predicate: object, timeout: float, interval: float = 0.02) -> bool:
     """Poll ``predicate()`` until true or ``timeout`` s pass; returns its last value as bool."""
     deadline = time.monotonic() + timeout

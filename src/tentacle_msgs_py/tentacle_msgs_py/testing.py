@@ -10,6 +10,7 @@ from tentacle_msgs_py.process import (
     DomainLease,
     NodeProcess,
     executable,
+    read_jsonl,
     ros_domain,
     ros_env,
     wait_for,
@@ -21,6 +22,7 @@ __all__ = [
     "NodeProcess",
     "executable",
     "ros_domain",
+    "read_jsonl",
     "ros_env",
     "wait_for",
 ]

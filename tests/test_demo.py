@@ -5,11 +5,13 @@ node as a separate process in ROS domains it leases itself, under the network ru
 """
 from __future__ import annotations
 
+import contextlib
 import os
 import signal
 import subprocess
 import sys
 import time
+from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
@@ -86,34 +88,36 @@ def test_short_demo_reproduces_the_paper(tmp_path):
     assert ripple["kc6br"] < ripple["kc0"], ripple
 
 
-def _start_demo(out: Path) -> subprocess.Popen:
-    return subprocess.Popen([executable("tentacle"), "demo", "--out", str(out), "--quiet",
+@contextlib.contextmanager
+def running_demo(out: Path) -> Iterator[subprocess.Popen]:
+    """A long demo in its own process group, running once its first run's nodes are up;
+    killed (group and all) if the test leaves it running."""
+    demo = subprocess.Popen([executable("tentacle"), "demo", "--out", str(out), "--quiet",
                              "--dwell", "30"], env=demo_env(), stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True, start_new_session=True)
-
-
-def test_ctrl_c_stops_every_process(tmp_path):
-    out = tmp_path / "demo"
-    demo = _start_demo(out)
     try:
         assert wait_for(lambda: len(started_pids(out)) >= 5, timeout=120), demo.poll()
-        time.sleep(2.0)
-        demo.send_signal(signal.SIGINT)
-        _, err = demo.communicate(timeout=60)
-        assert demo.returncode == 130, err
-        assert "interrupted" in err
-        assert_all_gone(out, expected=5)
+        yield demo
     finally:
         if demo.poll() is None:
             os.killpg(demo.pid, signal.SIGKILL)
             demo.wait()
 
 
+def test_ctrl_c_stops_every_process(tmp_path):
+    out = tmp_path / "demo"
+    with running_demo(out) as demo:
+        time.sleep(2.0)
+        demo.send_signal(signal.SIGINT)
+        _, err = demo.communicate(timeout=60)
+        assert demo.returncode == 130, err
+        assert "interrupted" in err
+        assert_all_gone(out, expected=5)
+
+
 def test_a_dead_node_stops_the_demo_with_its_last_lines(tmp_path):
     out = tmp_path / "demo"
-    demo = _start_demo(out)
-    try:
-        assert wait_for(lambda: len(started_pids(out)) >= 5, timeout=120), demo.poll()
+    with running_demo(out) as demo:
         time.sleep(1.0)
         driver = started_pids(out)["kc0-tentacle_driver"]
         os.kill(driver, signal.SIGKILL)
@@ -121,10 +125,6 @@ def test_a_dead_node_stops_the_demo_with_its_last_lines(tmp_path):
         assert demo.returncode == 1, err
         assert "tentacle_driver died" in err and "last lines" in err
         assert_all_gone(out, expected=5)
-    finally:
-        if demo.poll() is None:
-            os.killpg(demo.pid, signal.SIGKILL)
-            demo.wait()
 
 
 if __name__ == "__main__":

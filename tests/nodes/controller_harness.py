@@ -33,6 +33,7 @@ from tentacle_msgs_py.names import (
     SETPOINT,
 )
 from tentacle_msgs_py.qos import DIAGNOSTICS_QOS, SAMPLE_QOS, SETPOINT_QOS, STATE_QOS
+from tentacle_msgs_py.testing import call_service
 
 
 @dataclass
@@ -156,15 +157,7 @@ class Harness:
 
     # --- parameters ------------------------------------------------------------------------
     def _call(self, client: Any, request: Any, timeout: float) -> Any:
-        if not client.wait_for_service(timeout_sec=timeout):
-            raise TimeoutError(f"service {client.srv_name} not available")
-        fut = client.call_async(request)
-        deadline = time.monotonic() + timeout
-        while not fut.done():
-            if time.monotonic() > deadline:
-                raise TimeoutError(f"service {client.srv_name} did not answer")
-            time.sleep(0.01)
-        return fut.result()
+        return call_service(client, request, timeout)
 
     def set_parameters(self, params: Sequence[Parameter], timeout: float = 20.0) -> list[Any]:
         req = SetParameters.Request(parameters=[p.to_parameter_msg() for p in params])

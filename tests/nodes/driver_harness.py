@@ -25,6 +25,7 @@ from tentacle_msgs_py.names import (
     SIM_CURRENT_CMD,
 )
 from tentacle_msgs_py.qos import DIAGNOSTICS_QOS, SAMPLE_QOS
+from tentacle_msgs_py.testing import call_service
 
 #: a command: (names, efforts) or None (do not answer)
 Command = tuple[list[str], list[float]] | None
@@ -95,15 +96,7 @@ class Probe(Node):
         self.pub.publish(msg)
 
     def call(self, client: Any, request: Any, timeout: float = 20.0) -> Any:
-        if not client.wait_for_service(timeout_sec=timeout):
-            raise TimeoutError(f"service {client.srv_name} not available")
-        fut = client.call_async(request)
-        deadline = time.monotonic() + timeout
-        while not fut.done():
-            if time.monotonic() > deadline:
-                raise TimeoutError(f"service {client.srv_name} did not answer")
-            time.sleep(0.01)
-        return fut.result()
+        return call_service(client, request, timeout)
 
     def enable(self, on: bool = True) -> Any:
         return self.call(self.enable_cli, SetBool.Request(data=on))

@@ -184,6 +184,20 @@ class NodeProcess:
         self.stop()
 
 
+def call_service(client: object, request: object, timeout: float = 20.0) -> object:
+    """Call an rclpy service ``client`` whose node another thread spins; wait at most
+    ``timeout`` s for the service and again for the answer (TimeoutError otherwise)."""
+    if not client.wait_for_service(timeout_sec=timeout):  # type: ignore[attr-defined]
+        raise TimeoutError(f"service {client.srv_name} not available")  # type: ignore[attr-defined]
+    fut = client.call_async(request)  # type: ignore[attr-defined]
+    deadline = time.monotonic() + timeout
+    while not fut.done():
+        if time.monotonic() > deadline:
+            raise TimeoutError(f"service {client.srv_name} did not answer")  # type: ignore[attr-defined]
+        time.sleep(0.01)
+    return fut.result()
+
+
 def read_jsonl(path: str | Path) -> list[dict[str, object]]:
     """The records of a JSON-lines file a node process is still writing (a half-written last
     line is skipped; a missing file is empty)."""
